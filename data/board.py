@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -31,7 +31,7 @@ CIRCLE_SIDES = 4
 ELLIPSE_SIDES = 6
 
 
-class ComponentKind(str, Enum):
+class ComponentKind(StrEnum):
     """What a component is; tunnels (the cable passes under or through) are marked apart."""
 
     PEG = "peg"
@@ -277,7 +277,8 @@ def _validate(board: BoardSpec, source: str) -> None:
     for i, (comp, geom) in enumerate(zip(board.components, geoms, strict=True)):
         where = f"{source}.components[{i}] (id {comp.id!r})"
         if comp.id in seen:
-            raise BoardSpecError(f"{where}: duplicate id {comp.id!r}, also components[{seen[comp.id]}]")
+            raise BoardSpecError(
+                f"{where}: duplicate id {comp.id!r}, also components[{seen[comp.id]}]")
         seen[comp.id] = i
         if not area.contains(geom):
             bx = tuple(round(v, 1) for v in geom.bounds)

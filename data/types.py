@@ -7,7 +7,7 @@ millimetres (x right, y up), ``*_px`` is image pixels (x = column, y = row).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 import numpy.typing as npt
@@ -120,10 +120,45 @@ class RegionGraph:
         return self.regions[v].centroid
 
 
+@dataclass(frozen=True, eq=False)
+class Encoding:
+    """A cable path encoded as a G_s sequence, with where along the path each element lies.
+
+    Attributes:
+        sequence: the vertex ids.
+        spans_mm: (len(sequence), 2) float64 arc-length interval [start, end] in mm along
+            ``path_mm`` of each element (zero length for vertices filled in between two
+            non-adjacent ones, or for tunnel entrances).
+        path_mm: (N, 2) float64 the encoded polyline, board frame, mm.
+    """
+
+    sequence: Sequence
+    spans_mm: FloatArray
+    path_mm: FloatArray
+
+    def point_at(self, s_mm: float) -> XY:
+        """Return the path point (x, y) mm at arc length ``s_mm`` (clamped to the path)."""
+        p = self.path_mm
+        if len(p) == 1:
+            return (float(p[0, 0]), float(p[0, 1]))
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+        s = min(max(s_mm, 0.0), float(cum[-1]))
+        return (float(np.interp(s, cum, p[:, 0])), float(np.interp(s, cum, p[:, 1])))
+
+    def element_point(self, k: int) -> XY:
+        """Return where the cable passes element ``k``: the middle of its span."""
+        a, b = self.spans_mm[k]
+        return self.point_at(0.5 * (float(a) + float(b)))
+
+    def entry_point(self, k: int) -> XY:
+        """Return where the cable crosses from element ``k - 1`` into element ``k``."""
+        return self.point_at(float(self.spans_mm[k, 0]))
+
+
 # --- planning ------------------------------------------------------------------------------
 
 
-class EditKind(str, Enum):
+class EditKind(StrEnum):
     """The three edits of the modified Levenshtein distance."""
 
     REPLACE = "replace"
@@ -209,7 +244,7 @@ class Plan:
 # --- perception ----------------------------------------------------------------------------
 
 
-class FailureReason(str, Enum):
+class FailureReason(StrEnum):
     """Why a frame produced no result; expected failures are values, not exceptions."""
 
     BAD_IMAGE = "bad_image"
@@ -297,3 +332,18 @@ class Layout:
     pose: BoardPose
     residuals_mm: dict[str, float]
     missing: tuple[str, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class FrameDetection:
+    """Everything detection found in one frame.
+
+    Attributes:
+        layout: the board, its pose and the component residuals.
+        cable: the cable centreline, with ``points_mm`` set.
+        times_ms: per-stage wall time, e.g. ``{"board": 3.1, "layout": 0.0, "cable": 9.8}``.
+    """
+
+    layout: Layout
+    cable: Centreline
+    times_ms: dict[str, float]

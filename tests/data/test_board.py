@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from data.board import Circle, Rect, board_from_dict, builtin_boards, load_board, shape_outline
@@ -28,11 +29,11 @@ def _board() -> dict[str, Any]:
 def test_builtin_board_loads_with_tunnels() -> None:
     assert "nist-atb3" in builtin_boards()
     board = load_board("nist-atb3")
-    assert board.width_mm == 380 and board.height_mm == 380
+    assert (board.width_mm, board.height_mm) == (380, 380)
     assert 20 <= len(board.components) <= 30
     assert len(board.tunnels) >= 2
     kinds = {type(c.shape) for c in board.components}
-    assert Circle in kinds and Rect in kinds
+    assert {Circle, Rect} <= kinds
 
 
 def test_round_trip_through_dict(tmp_path: Path) -> None:
@@ -45,7 +46,7 @@ def test_round_trip_through_dict(tmp_path: Path) -> None:
 def test_outline_is_ccw_and_inscribed() -> None:
     out = shape_outline(Circle((10.0, 10.0), 5.0), sides=8)
     x, y = out[:, 0], out[:, 1]
-    area = 0.5 * float((x * (list(y[1:]) + [y[0]]) - (list(x[1:]) + [x[0]]) * y).sum())
+    area = 0.5 * float((x * np.roll(y, -1) - np.roll(x, -1) * y).sum())
     assert area > 0
     assert ((out - 10.0) ** 2).sum(axis=1).max() == pytest.approx(25.0)
 
