@@ -288,7 +288,8 @@ class BoardPose:
 
     def px_to_mm(self, pts_px: FloatArray) -> FloatArray:
         """Map (N, 2) pixel (x, y) to (N, 2) board mm."""
-        return _apply_h(np.linalg.inv(self.H_mm_to_px), pts_px)
+        inv: FloatArray = np.linalg.inv(self.H_mm_to_px)
+        return _apply_h(inv, pts_px)
 
 
 def _apply_h(H: FloatArray, pts: FloatArray) -> FloatArray:
