@@ -288,7 +288,7 @@ class BoardPose:
 
     def px_to_mm(self, pts_px: FloatArray) -> FloatArray:
         """Map (N, 2) pixel (x, y) to (N, 2) board mm."""
-        inv: FloatArray = np.linalg.inv(self.H_mm_to_px)
+        inv = np.asarray(np.linalg.inv(self.H_mm_to_px), dtype=np.float64)
         return _apply_h(inv, pts_px)
 
 
