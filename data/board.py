@@ -293,6 +293,8 @@ def _validate(board: BoardSpec, source: str) -> None:
                         f"{where}.tunnel.entrances[{k}]: entrance {list(ent)!r} is not on its "
                         f"component ({d:.1f} mm from its outline, tolerance "
                         f"{ENTRANCE_TOLERANCE_MM:g} mm)")
+    if not geoms:
+        return
     tree = shapely.STRtree(geoms)
     left, right = tree.query(geoms, predicate="intersects")
     for a, b in zip(left.tolist(), right.tolist(), strict=True):
