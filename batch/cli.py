@@ -17,6 +17,8 @@ from data.errors import CableRoutingError
 COMMANDS = (
     "batch.cmd_board",
     "batch.cmd_plan",
+    "batch.cmd_trace",
+    "batch.cmd_synth",
 )
 
 EXIT_OK = 0

@@ -26,6 +26,7 @@ sys.path[:] = [p for p in sys.path if os.path.abspath(p) != os.path.dirname(__fi
 
 from data.board import load_board
 from data.types import OUTSIDE, RegionGraph
+from routing.decompose import decompose
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
@@ -107,6 +108,7 @@ def main() -> None:
     board = load_board("nist-atb3")
 
     t0 = time.perf_counter()
+    decompose.cache_clear()
     build_graph.cache_clear()
     graph = build_graph(board)
     decompose_ms = (time.perf_counter() - t0) * 1e3

@@ -29,3 +29,7 @@ class PlanningError(CableRoutingError):
 
 class ScriptError(CableRoutingError):
     """A robot program cannot be written safely (unreachable target, bad robot file)."""
+
+
+class OutputError(CableRoutingError):
+    """An output file or directory cannot be written."""
