@@ -15,6 +15,7 @@ from data.errors import CableRoutingError
 
 #: Subcommand modules, in the order ``batch --help`` lists them.
 COMMANDS = (
+    "batch.cmd_run",
     "batch.cmd_board",
     "batch.cmd_plan",
     "batch.cmd_trace",

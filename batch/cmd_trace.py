@@ -1,0 +1,107 @@
+"""``batch trace IMAGE [--mask] [--color C] [--json]``: trace cable centrelines in one image."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from data.errors import InputError
+from data.types import Centreline
+from detection.cable import parse_color, trace_image
+from detection.trace import trace_mask
+
+
+def register(subparsers: Any) -> None:  # argparse's _SubParsersAction is private
+    """Add the ``trace`` subcommand."""
+    p = subparsers.add_parser(
+        "trace", help="trace cable centrelines in a photo or a binary mask",
+        description="Trace every cable centreline in an image; prints paths longest first.")
+    p.add_argument("image", type=Path, help="a photo, or a binary mask with --mask")
+    p.add_argument("--mask", action="store_true",
+                   help="the image is a mask: its nonzero (bright) pixels are cable")
+    p.add_argument("--color", default="auto",
+                   help="cable colour for photos: auto, a name (red, blue, ...) or #rrggbb")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=run)
+
+
+def read_mask(path: Path) -> npt.NDArray[np.bool_]:
+    """Read an image file as a (H, W) bool mask: bright (or, for 0/1 files, nonzero) is cable.
+
+    Raises:
+        InputError: when the file cannot be read as an image.
+    """
+    img = _decode(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)
+    top = float(img.max()) if img.size else 0.0
+    mask: npt.NDArray[np.bool_] = img > 0 if top <= 1 else img > top / 2
+    return mask
+
+
+def read_photo(path: Path) -> npt.NDArray[np.uint8]:
+    """Read an image file as (H, W, 3) uint8 BGR.
+
+    Raises:
+        InputError: when the file cannot be read as an image.
+    """
+    out: npt.NDArray[np.uint8] = _decode(path, cv2.IMREAD_COLOR)
+    return out
+
+
+def _decode(path: Path, flags: int) -> npt.NDArray[Any]:
+    try:
+        data = np.frombuffer(path.read_bytes(), np.uint8)
+    except OSError as err:
+        msg = f"cannot read image {str(path)!r}: {err.strerror}"
+        raise InputError(msg) from err
+    img = cv2.imdecode(data, flags) if data.size else None
+    if img is None:
+        msg = f"cannot read image {str(path)!r}: not an image file OpenCV can decode"
+        raise InputError(msg)
+    out: npt.NDArray[Any] = img
+    return out
+
+
+def to_json(paths: list[Centreline], time_ms: float) -> dict[str, Any]:
+    """Return the ``--json`` document: the paths (pixel x, y) and the wall time."""
+    return {
+        "paths": [
+            {
+                "points_px": np.round(p.points_px, 2).tolist(),
+                "length_px": round(p.length_px, 2),
+                "confidence": round(p.confidence, 3),
+            }
+            for p in paths
+        ],
+        "time_ms": round(time_ms, 2),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    """Trace the image named in ``args``, print the paths; return the exit status."""
+    if not args.mask:
+        parse_color(args.color)  # a bad colour is an error before any work
+    if args.mask:
+        mask = read_mask(args.image)
+        t0 = time.perf_counter()
+        paths = trace_mask(mask)
+    else:
+        img = read_photo(args.image)
+        t0 = time.perf_counter()
+        paths = trace_image(img, args.color)
+    ms = (time.perf_counter() - t0) * 1e3
+    if args.json:
+        print(json.dumps(to_json(paths, ms)))
+        return 0
+    print(f"{args.image}: {len(paths)} path(s) in {ms:.1f} ms")
+    for i, p in enumerate(paths, 1):
+        (x0, y0), (x1, y1) = p.points_px[0], p.points_px[-1]
+        print(f"  {i}: length {p.length_px:.1f} px, {len(p.points_px)} points, "
+              f"confidence {p.confidence:.2f}, from ({x0:.1f}, {y0:.1f}) to ({x1:.1f}, {y1:.1f})")
+    return 0

@@ -1,0 +1,189 @@
+"""One frame through detection, encoding, planning and the per-frame outputs.
+
+A :class:`FrameProcessor` is built once per worker process (board layout, decomposition, the
+goal and the robot are loaded once and reused); :meth:`FrameProcessor.process` never raises
+for a frame: every failure becomes the frame's report row.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from batch.goal import GoalSpec, load_goal
+from batch.inputs import Frame
+from batch.overlay import draw_overlay
+from batch.plans import action_text
+from batch.robot import RobotConfig, load_robot
+from batch.sinks import ACTIONS_SCHEMA, Row, action_row, sequence_text, write_atomic, write_table
+from batch.urscript import Rejection, generate_script
+from data.errors import GoalError
+from data.types import (
+    Encoding,
+    Failure,
+    FailureReason,
+    FrameDetection,
+    RegionGraph,
+    Sequence,
+)
+from detection.pipeline import Detector
+from routing.encode import encode_path, validate_sequence
+from routing.graph import build_graph
+from routing.levenshtein import warm_up
+from routing.planner import plan
+
+log = logging.getLogger("batch")
+
+_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def frame_name(source: str, index: int, root: str, is_bag: bool) -> str:
+    """Return a file-name-safe, unique, readable name for a frame.
+
+    Image files are named by their path below ``root`` without suffix (``a/b.png`` ->
+    ``a__b``); bag frames by the bag's name and the frame index (``run1_000042``).
+    """
+    try:
+        rel = Path(source).resolve().relative_to(Path(root).resolve())
+    except ValueError:
+        rel = Path(Path(source).name)
+    stem = "__".join([*rel.parent.parts, rel.stem if not is_bag else rel.name])
+    stem = _SAFE.sub("_", stem).strip("_") or "frame"
+    return f"{stem}_{index:06d}" if is_bag else stem
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """What every worker needs to process frames (picklable)."""
+
+    goal_file: str
+    out_dir: str
+    overlays: bool = False
+
+
+class FrameProcessor:
+    """Process frames of one run; built once per worker process."""
+
+    def __init__(self, cfg: RunConfig) -> None:
+        self.cfg = cfg
+        self.out = Path(cfg.out_dir)
+        self.goal: GoalSpec = load_goal(cfg.goal_file)
+        g = self.goal
+        self.detector = Detector(g.board, size_mm=g.board_size_mm, color=g.color)
+        self.robot: RobotConfig | None = None
+        if g.robot is not None:
+            self.robot, _warnings = load_robot(g.robot)
+        self._goal_path = g.path_mm if g.path_mm is not None else (
+            self._trace_goal_image(g.image) if g.image is not None else None)
+        self._goal_cache: dict[int, tuple[RegionGraph, Sequence | Encoding]] = {}
+        warm_up()  # compile or load the planner kernels before the first frame
+        if g.board is not None:
+            self.goal_for(build_graph(g.board))  # reject a bad goal before any frame
+
+    def _trace_goal_image(self, path: Path) -> np.ndarray:
+        import cv2
+
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise GoalError(f"{self.goal.source}: $.goal.image: cannot decode {str(path)!r}")
+        det = self.detector.detect(img)
+        if isinstance(det, Failure):
+            raise GoalError(f"{self.goal.source}: $.goal.image: {str(path)!r}: "
+                            f"{det.reason.value}: {det.detail}")
+        assert det.cable.points_mm is not None
+        return det.cable.points_mm
+
+    def goal_for(self, graph: RegionGraph) -> Sequence | Encoding:
+        """Return the goal on this board's graph (cached per graph)."""
+        hit = self._goal_cache.get(id(graph))
+        if hit is not None and hit[0] is graph:
+            return hit[1]
+        goal: Sequence | Encoding
+        if self._goal_path is not None:
+            goal = encode_path(graph, self._goal_path)
+        else:
+            assert self.goal.sequence is not None
+            try:
+                goal = validate_sequence(graph, self.goal.sequence)
+            except ValueError as err:
+                raise GoalError(f"{self.goal.source}: $.goal.sequence: {err}") from err
+        self._goal_cache[id(graph)] = (graph, goal)
+        return goal
+
+    def process(self, frame: Frame, name: str) -> tuple[Row, list[Row]]:
+        """Return the frame's report row and action rows; write its per-frame files."""
+        t0 = time.perf_counter_ns()
+        row: Row = {"source": frame.source, "frame": frame.index,
+                    "timestamp_ns": frame.timestamp_ns, "name": name}
+        try:
+            actions = self._process(frame, name, row)
+        except Exception as err:  # a bug must not end the batch: the frame gets the row
+            log.error("%s frame %d: %s\n%s", frame.source, frame.index, err,
+                      traceback.format_exc())
+            row.update(status=FailureReason.ERROR.value, error=f"{type(err).__name__}: {err}")
+            actions = []
+        row["total_ms"] = (time.perf_counter_ns() - t0) / 1e6
+        if row["status"] != "ok":
+            log.warning("%s frame %d: %s: %s", frame.source, frame.index, row["status"],
+                        row.get("error"))
+        return row, actions
+
+    def _process(self, frame: Frame, name: str, row: Row) -> list[Row]:
+        if not frame.ok or frame.image is None:
+            row.update(status=FailureReason.DECODE_ERROR.value, error=frame.error)
+            return []
+        t = time.perf_counter_ns()
+        det = self.detector.detect(frame.image)
+        row["detect_ms"] = (time.perf_counter_ns() - t) / 1e6
+        if isinstance(det, Failure):
+            row.update(status=det.reason.value, error=det.detail)
+            return []
+        assert det.cable.points_mm is not None
+        row.update(cable_length_mm=det.cable.length_mm, confidence=det.cable.confidence)
+
+        t = time.perf_counter_ns()
+        graph = build_graph(det.layout.board)
+        current = encode_path(graph, det.cable.points_mm)
+        goal = self.goal_for(graph)
+        row["encode_ms"] = (time.perf_counter_ns() - t) / 1e6
+
+        t = time.perf_counter_ns()
+        result = plan(graph, current, goal, bidirectional=self.goal.bidirectional)
+        row["plan_ms"] = (time.perf_counter_ns() - t) / 1e6
+        row.update(
+            current_sequence=sequence_text(result.current),
+            goal_sequence=sequence_text(result.goal), cost=result.cost,
+            n_actions=len(result.actions), done=result.done, reversed=result.reversed,
+            next_action=(action_text(result, result.actions[0]) if result.actions else None),
+            status="ok", error=None)
+        actions = [action_row(frame.source, frame.index, a, det.layout.pose)
+                   for a in result.actions]
+        write_table(actions, ACTIONS_SCHEMA, self.out / "actions" / f"{name}.csv",
+                    self.out / "actions" / f"{name}.parquet")
+        if self.robot is not None and result.actions:
+            script = generate_script(result.actions, self.robot)
+            if isinstance(script, Rejection):
+                row.update(status=FailureReason.UNREACHABLE.value, error=script.detail)
+            else:
+                write_atomic(self.out / "urscript" / f"{name}.script", script.text)
+        if self.cfg.overlays:
+            self._overlay(frame, det, graph, goal, result, name)
+        return actions
+
+    def _overlay(self, frame: Frame, det: FrameDetection, graph: RegionGraph,
+                 goal: Any, result: Any, name: str) -> None:
+        import cv2
+
+        assert frame.image is not None
+        goal_mm = goal.path_mm if isinstance(goal, Encoding) else None
+        img = draw_overlay(frame.image, det, graph, result, goal_mm)
+        ok, buf = cv2.imencode(".png", img)
+        if ok:
+            write_atomic(self.out / "overlays" / f"{name}.png", buf.tobytes())

@@ -1,0 +1,59 @@
+"""Overlay images in the style of the paper's figures: regions, cable, goal and actions."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from data.types import FloatArray, FrameDetection, Plan, RegionGraph
+
+U8Image = npt.NDArray[np.uint8]
+
+# BGR colours
+_REGION = (200, 170, 60)
+_CABLE = (40, 40, 230)
+_GOAL = (40, 200, 40)
+_ARROW = (0, 200, 255)
+_FIXED = (255, 60, 200)
+
+
+def _px(det: FrameDetection, pts_mm: FloatArray) -> npt.NDArray[np.int32]:
+    pts = det.layout.pose.mm_to_px(np.asarray(pts_mm, dtype=np.float64).reshape(-1, 2))
+    return np.round(pts).astype(np.int32)
+
+
+def draw_overlay(image: U8Image, det: FrameDetection, graph: RegionGraph, plan: Plan,
+                 goal_mm: FloatArray | None) -> U8Image:
+    """Return a copy of the (H, W, 3) uint8 BGR frame with the board's regions and ids, the
+    detected cable (red), the goal (green), and the actions as arrows from pick to place with
+    their fixed points marked (magenta)."""
+    out = image.copy()
+    scale = max(1.0, out.shape[1] / 1280)
+    thick = max(1, round(2 * scale))
+    for r in graph.regions:
+        poly = _px(det, r.polygon)
+        cv2.polylines(out, [poly], True, _REGION, 1, cv2.LINE_AA)
+        c = _px(det, np.array([r.centroid]))[0]
+        cv2.putText(out, str(r.id), (int(c[0]) - 6, int(c[1]) + 4), cv2.FONT_HERSHEY_SIMPLEX,
+                    0.35 * scale, _REGION, 1, cv2.LINE_AA)
+    if goal_mm is not None and len(goal_mm) > 1:
+        cv2.polylines(out, [_px(det, goal_mm)], False, _GOAL, thick, cv2.LINE_AA)
+    cable = np.round(det.cable.points_px).astype(np.int32)
+    cv2.polylines(out, [cable], False, _CABLE, thick, cv2.LINE_AA)
+    for a in plan.actions:
+        p, q = _px(det, np.array([a.pick_mm, a.place_mm]))
+        cv2.arrowedLine(out, tuple(map(int, p)), tuple(map(int, q)), _ARROW, thick + 1,
+                        cv2.LINE_AA, tipLength=0.15)
+        cv2.putText(out, str(a.step + 1), (int(p[0]) + 5, int(p[1]) - 5),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.5 * scale, _ARROW, thick, cv2.LINE_AA)
+        for f in (a.fixed_before_mm, a.fixed_after_mm):
+            if f is not None:
+                c = _px(det, np.array([f]))[0]
+                cv2.circle(out, (int(c[0]), int(c[1])), 4 * thick, _FIXED, thick, cv2.LINE_AA)
+    text = f"cost {plan.cost:g}, {len(plan.actions)} actions" + (" (done)" if plan.done else "")
+    cv2.putText(out, text, (10, int(24 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.7 * scale,
+                (255, 255, 255), thick + 2, cv2.LINE_AA)
+    cv2.putText(out, text, (10, int(24 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.7 * scale,
+                (20, 20, 20), thick, cv2.LINE_AA)
+    return out

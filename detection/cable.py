@@ -1,0 +1,238 @@
+"""Segment a cable by colour in a BGR photo, and trace it.
+
+A colour is a name (``CableColor``), a hex ``"#rrggbb"``, or ``"auto"``: the colour class
+whose pixels form the most elongated, thin components (a cable is long and narrow; the board,
+the background and the components are not).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from enum import StrEnum
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from data.errors import InputError
+from data.types import Centreline, Failure, FailureReason
+from detection.trace import trace_mask
+
+BoolArray = npt.NDArray[np.bool_]
+UInt8Array = npt.NDArray[np.uint8]
+
+
+class CableColor(StrEnum):
+    """The named cable colours (OpenCV HSV classes)."""
+
+    RED = "red"
+    ORANGE = "orange"
+    YELLOW = "yellow"
+    GREEN = "green"
+    CYAN = "cyan"
+    BLUE = "blue"
+    PURPLE = "purple"
+    PINK = "pink"
+    BLACK = "black"
+    WHITE = "white"
+    GREY = "grey"
+
+
+#: Hue windows (OpenCV hue, 0..180) of the saturated colours; red wraps around 0.
+_HUES: dict[CableColor, tuple[tuple[int, int], ...]] = {
+    CableColor.RED: ((0, 8), (170, 180)),
+    CableColor.ORANGE: ((8, 20),),
+    CableColor.YELLOW: ((20, 35),),
+    CableColor.GREEN: ((35, 85),),
+    CableColor.CYAN: ((85, 100),),
+    CableColor.BLUE: ((100, 130),),
+    CableColor.PURPLE: ((130, 150),),
+    CableColor.PINK: ((150, 170),),
+}
+_MIN_SAT = 90
+_MIN_VAL = 50
+_HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    name: str
+    mask: BoolArray
+    score: float  # estimated length of the cable-like components, px
+
+
+def parse_color(color: str) -> CableColor | tuple[int, int, int] | None:
+    """Return a named colour, a (b, g, r) triple for ``"#rrggbb"``, or None for ``"auto"``.
+
+    Raises:
+        InputError: for anything else; the message lists the valid names.
+    """
+    c = color.strip().lower()
+    if c == "auto":
+        return None
+    if c == "gray":
+        return CableColor.GREY
+    if _HEX.match(c):
+        return (int(c[5:7], 16), int(c[3:5], 16), int(c[1:3], 16))
+    try:
+        return CableColor(c)
+    except ValueError:
+        names = ", ".join(m.value for m in CableColor)
+        msg = f"unknown cable colour {color!r}: use auto, #rrggbb or one of {names}"
+        raise InputError(msg) from None
+
+
+def color_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int]) -> BoolArray:
+    """Return the (H, W) bool pixels of a (H, W, 3) uint8 OpenCV HSV image in a colour class."""
+    h = hsv[..., 0].astype(np.int16)
+    s = hsv[..., 1].astype(np.int16)
+    v = hsv[..., 2].astype(np.int16)
+    if isinstance(color, tuple):
+        px = np.array([[color]], np.uint8)
+        h0, s0, v0 = (int(x) for x in cv2.cvtColor(px, cv2.COLOR_BGR2HSV)[0, 0])
+        if s0 >= 60 and v0 >= 40:
+            dh = np.abs(h - h0)
+            dh = np.minimum(dh, 180 - dh)
+            out: BoolArray = (dh <= 10) & (s >= max(50, s0 // 2)) & (v >= max(30, v0 // 3))
+            return out
+        return (np.abs(v - v0) <= 50) & (s <= 70)
+    if color is CableColor.BLACK:
+        return v < 60
+    if color is CableColor.WHITE:
+        return (s < 40) & (v > 190)
+    if color is CableColor.GREY:
+        return (s < 40) & (v >= 80) & (v <= 190)
+    sat = (s >= _MIN_SAT) & (v >= _MIN_VAL)
+    hue = np.zeros(h.shape, np.bool_)
+    for lo, hi in _HUES[color]:
+        hue |= (h >= lo) & (h < hi)
+    return sat & hue
+
+
+def _clean(mask: BoolArray, min_area_px: int) -> BoolArray:
+    """Close small breaks, drop specks."""
+    m0 = mask.astype(np.uint8)
+    m1 = cv2.morphologyEx(m0, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    m = cv2.morphologyEx(m1, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    keep = np.zeros(n, np.bool_)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area_px
+    out: BoolArray = keep[labels]
+    return out
+
+
+def _cable_like(
+    mask: BoolArray, min_length_px: float, min_aspect: float, max_width_px: float
+) -> tuple[BoolArray, float]:
+    """Keep the elongated components of a mask; return them and their estimated total length.
+
+    A component's width is estimated as twice the 95th percentile of its distance transform
+    and its length as area / width. It is cable-like when it is thin (width at most
+    ``max_width_px``), long (length / width at least ``min_aspect``) and not a filled blob: its
+    convex hull is much larger than itself (a curved cable) or its rotated bounding box is
+    long and narrow (a straight one). A board with holes passes the first tests, not the last.
+    """
+    m = mask.astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n <= 1:
+        return np.zeros(mask.shape, np.bool_), 0.0
+    dt = cv2.distanceTransform(m, cv2.DIST_L2, 3)
+    keep = np.zeros(n, np.bool_)
+    total = 0.0
+    for k in range(1, n):
+        x, y, bw, bh, area = (int(v) for v in stats[k])
+        sub = labels[y : y + bh, x : x + bw] == k
+        width = 2.0 * max(1.0, float(np.percentile(dt[y : y + bh, x : x + bw][sub], 95)))
+        length = area / width
+        if width > max_width_px or length < min_length_px or length / width < min_aspect:
+            continue
+        pts = np.argwhere(sub)[:, ::-1].astype(np.float32)
+        hull_ratio = float(cv2.contourArea(cv2.convexHull(pts))) / area
+        (_, (rw, rh), _) = cv2.minAreaRect(pts)
+        rect_aspect = max(rw, rh) / max(1.0, min(rw, rh))
+        if hull_ratio >= 2.0 or rect_aspect >= min_aspect:
+            keep[k] = True
+            total += length
+    out: BoolArray = keep[labels]
+    return out, total
+
+
+def segment_cable(
+    image_bgr: UInt8Array,
+    color: str = "auto",
+    *,
+    exclude: BoolArray | None = None,
+    max_cables: int | None = 1,
+    min_length_px: float | None = None,
+    min_aspect: float = 6.0,
+    max_width_frac: float = 0.08,
+) -> BoolArray | Failure:
+    """Return the (H, W) bool mask of the cable of a colour in a (H, W, 3) uint8 BGR image.
+
+    Args:
+        color: a ``CableColor`` name, ``"#rrggbb"``, or ``"auto"`` (the most cable-like
+            colour class).
+        exclude: (H, W) bool pixels to drop (e.g. the board's components).
+        max_cables: how many cables are expected; more (two cable-like colour classes for
+            ``auto``, or more long traced paths than this) is AMBIGUOUS_CABLE. None: no check.
+        min_length_px: the shortest cable, px (default 10 % of the image's smaller side).
+        min_aspect: the least length / width of a cable component.
+        max_width_frac: the widest cable, as a fraction of the image's smaller side.
+
+    Returns:
+        The mask, or a Failure: NO_CABLE when nothing cable-like is there, AMBIGUOUS_CABLE.
+
+    Raises:
+        InputError: for a bad image or colour.
+    """
+    img = np.asarray(image_bgr)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        msg = f"image must be (H, W, 3) uint8 BGR, got shape {img.shape!r} dtype {img.dtype!s}"
+        raise InputError(msg)
+    target = parse_color(color)
+    hgt, wid = img.shape[:2]
+    min_len = 0.1 * min(hgt, wid) if min_length_px is None else min_length_px
+    min_area = max(15, int(2e-5 * hgt * wid))
+    max_width = max_width_frac * min(hgt, wid)
+    hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
+    drop = np.zeros((hgt, wid), np.bool_) if exclude is None else np.asarray(exclude, np.bool_)
+
+    classes: list[CableColor | tuple[int, int, int]]
+    classes = list(CableColor) if target is None else [target]
+    cands = []
+    for cls in classes:
+        raw = color_mask(hsv, cls) & ~drop
+        m, score = _cable_like(_clean(raw, min_area), min_len, min_aspect, max_width)
+        if score > 0:
+            name = cls.value if isinstance(cls, CableColor) else str(color)
+            cands.append(_Candidate(name, m, score))
+    if not cands:
+        what = "any colour" if target is None else repr(color)
+        return Failure(FailureReason.NO_CABLE, f"no cable-like region of {what}")
+    cands.sort(key=lambda c: -c.score)
+    best = cands[0]
+    if max_cables == 1 and len(cands) > 1 and cands[1].score >= 0.5 * best.score:
+        return Failure(FailureReason.AMBIGUOUS_CABLE,
+                       f"two cable-like colours: {best.name} and {cands[1].name}")
+    if max_cables is not None:
+        # A gap (the cable under a component) is likelier than a second cable: bridge wide.
+        paths = trace_mask(best.mask, max_gap_px=max(40.0, 0.15 * min(hgt, wid)))
+        if paths:
+            long_ones = [p for p in paths if p.length_px >= 0.25 * paths[0].length_px]
+            if len(long_ones) > max_cables:
+                return Failure(FailureReason.AMBIGUOUS_CABLE,
+                               f"{len(long_ones)} cables of colour {best.name}, "
+                               f"expected at most {max_cables}")
+    return best.mask
+
+
+def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
+    """Segment the cables of a colour in a BGR photo and trace them, longest first.
+
+    Returns an empty list when no cable is found.
+    """
+    mask = segment_cable(image_bgr, color, max_cables=None)
+    if isinstance(mask, Failure):
+        return []
+    return trace_mask(mask)

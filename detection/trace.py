@@ -1,0 +1,540 @@
+"""Trace cable centrelines in a binary mask: skeleton graph, least-bending crossings, gaps.
+
+After mBEST (Choi et al., 2023): at a junction the branches are paired so that the total
+bending is least, so each cable goes straight through the crossings, and a cable crossing
+itself stays one path. End points whose positions and directions line up are bridged, so a
+cable hidden under a tunnel or a component comes back whole.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.ndimage import gaussian_filter1d
+
+from data.types import Centreline
+from detection.skeleton import (
+    JUNCTION,
+    SkeletonGraph,
+    build_graph,
+    clean_mask,
+    edge_halfwidth,
+    local_halfwidth,
+    oriented,
+    simplify,
+    skeletonise,
+)
+
+FloatArray = npt.NDArray[np.float64]
+
+#: The cost (rad^2) of leaving a junction arm unpaired.
+_UNPAIRED = 1.2
+
+#: An edge end: (edge id, side), side 0 at ``Edge.u``, 1 at ``Edge.v``.
+Arm = tuple[int, int]
+
+
+@dataclass(frozen=True)
+class TraceParams:
+    """Tuning of the tracer; widths are the local cable width (2 x distance transform).
+
+    Attributes:
+        max_gap_px: the longest gap bridged between two aligned end points, px.
+        max_gap_angle_deg: the largest turn allowed at either end of a bridge.
+        spur_factor: an end branch shorter than the junction's half width plus this many
+            widths is a spur and is pruned.
+        merge_factor: two 3-way junctions closer than this many widths are one crossing.
+        trim_factor: near a junction the skeleton bends towards it; this many widths are
+            cut and replaced by a smooth connector.
+        fit_factor: branch directions are fitted over this many widths beyond the trim.
+        min_area_px: mask components smaller than this are noise.
+        min_length_px: paths shorter than this are dropped.
+        step_px: spacing of the output points, px.
+    """
+
+    max_gap_px: float = 40.0
+    max_gap_angle_deg: float = 45.0
+    spur_factor: float = 0.6
+    merge_factor: float = 6.0
+    trim_factor: float = 0.8
+    fit_factor: float = 2.0
+    min_area_px: int = 20
+    min_length_px: float = 10.0
+    step_px: float = 1.0
+
+
+@dataclass
+class _Piece:
+    """A path under construction: (K, 2) rc points and its confidence factors."""
+
+    rc: FloatArray
+    factors: list[float]
+    closed: bool = False
+
+
+def trace_mask(
+    mask: npt.NDArray[np.bool_] | npt.NDArray[np.uint8],
+    *,
+    max_gap_px: float = 40.0,
+    max_gap_angle_deg: float = 45.0,
+    spur_factor: float = 0.6,
+    merge_factor: float = 6.0,
+    min_length_px: float = 10.0,
+    params: TraceParams | None = None,
+) -> list[Centreline]:
+    """Trace every cable in a binary mask into ordered centrelines, longest first.
+
+    Args:
+        mask: (H, W) bool, or uint8 where nonzero is cable.
+        max_gap_px, max_gap_angle_deg, spur_factor, merge_factor, min_length_px: see
+            ``TraceParams``; ignored when ``params`` is given.
+        params: all tuning at once.
+
+    Returns:
+        One centreline per cable, ``points_px`` (N, 2) float64 pixel (x, y), ``points_mm``
+        None; an empty list when the mask holds no cable.
+    """
+    m = np.asarray(mask)
+    if m.ndim != 2:
+        msg = f"mask must be (H, W), got shape {m.shape!r}"
+        raise ValueError(msg)
+    p = params or TraceParams(max_gap_px=max_gap_px, max_gap_angle_deg=max_gap_angle_deg,
+                              spur_factor=spur_factor, merge_factor=merge_factor,
+                              min_length_px=min_length_px)
+    clean, dt = clean_mask(m != 0, min_area_px=p.min_area_px)
+    skel = skeletonise(clean)
+    g = build_graph(skel, dt)
+    simplify(g, spur_factor=p.spur_factor, merge_factor=p.merge_factor)
+    pieces = _assemble(g, p)
+    pieces = _bridge(pieces, g, p)
+    out = []
+    for pc in pieces:
+        cl = _centreline(pc, g, p)
+        if cl is not None and cl.length_px >= p.min_length_px:
+            out.append(cl)
+    out.sort(key=lambda c: -c.length_px)
+    return out
+
+
+# --- geometry helpers ------------------------------------------------------------------------
+
+
+def _arclen(rc: FloatArray) -> FloatArray:
+    if len(rc) < 2:
+        return np.zeros(len(rc))
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rc, axis=0).T))])
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    n = float(np.hypot(v[0], v[1]))
+    return v / n if n > 1e-9 else np.zeros(2)
+
+
+def _fit_direction(pts: FloatArray) -> FloatArray:
+    """Return the unit direction of (K, 2) points ordered away from an end, pointing away."""
+    if len(pts) < 2:
+        return np.zeros(2)
+    c = pts - pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(c, full_matrices=False)
+    d = vt[0]
+    if float(np.dot(pts[-1] - pts[0], d)) < 0:
+        d = -d
+    return np.asarray(d, np.float64)
+
+
+def _angle(a: FloatArray, b: FloatArray) -> float:
+    return float(np.arccos(np.clip(float(np.dot(_unit(a), _unit(b))), -1.0, 1.0)))
+
+
+def _hermite(p0: FloatArray, d0: FloatArray, p1: FloatArray, d1: FloatArray) -> FloatArray:
+    """Return interior points (about 1 px apart) of a cubic from p0 (heading d0) to p1.
+
+    ``d1`` is the heading on arrival at p1. Both endpoints are excluded.
+    """
+    L = float(np.hypot(*(p1 - p0)))
+    n = int(np.ceil(L))
+    if n < 2:
+        return np.zeros((0, 2))
+    t = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
+    h00 = 2 * t**3 - 3 * t**2 + 1
+    h10 = t**3 - 2 * t**2 + t
+    h01 = -2 * t**3 + 3 * t**2
+    h11 = t**3 - t**2
+    out: FloatArray = h00 * p0 + h10 * L * d0 + h01 * p1 + h11 * L * d1
+    return out
+
+
+def _turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray) -> float:
+    """Bending of going from a0 heading h0 to a1 arriving with heading h1: sum of squared turns.
+
+    Squared turning angles (rad^2) approximate the bending energy of the smooth joining curve.
+    """
+    chord = a1 - a0
+    if float(np.hypot(*chord)) < 1.0:
+        return _angle(h0, h1) ** 2
+    return _angle(h0, chord) ** 2 + _angle(chord, h1) ** 2
+
+
+# --- junctions -------------------------------------------------------------------------------
+
+
+@dataclass
+class _ArmGeom:
+    anchor: FloatArray  # (2,) rc, where the kept chain ends near the junction
+    out_dir: FloatArray  # (2,) unit, pointing away from the junction along the branch
+    trim_px: float  # arc length cut from the chain at this end
+
+
+def _arm_geometry(g: SkeletonGraph, arm: Arm, hw: float, p: TraceParams) -> _ArmGeom:
+    e = g.edges[arm[0]]
+    pts = oriented(e, arm[1])
+    s = _arclen(pts)
+    total = float(s[-1])
+    both_junction = g.nodes[e.u].kind == JUNCTION and g.nodes[e.v].kind == JUNCTION
+    cap = total / 3.0 if both_junction else total / 2.0
+    trim = min(p.trim_factor * 2.0 * hw + 0.5 * g.nodes[e.end_node(arm[1])].halfwidth, cap)
+    fit_end = min(trim + max(6.0, p.fit_factor * 2.0 * hw), total - (trim if both_junction else 0))
+    sel = (s >= trim) & (s <= max(fit_end, trim + 2.0))
+    seg = pts[sel]
+    if len(seg) < 2:
+        seg = pts
+    i = int(np.searchsorted(s, trim))
+    i = min(i, len(pts) - 1)
+    return _ArmGeom(anchor=pts[i], out_dir=_fit_direction(seg), trim_px=float(s[i]))
+
+
+def _matchings(k: int, forbid: set[frozenset[int]]) -> list[list[tuple[int, int]]]:
+    """Return every matching (any number of arms left unpaired) of arms 0..k-1."""
+    out: list[list[tuple[int, int]]] = []
+
+    def rec(free: list[int], cur: list[tuple[int, int]]) -> None:
+        if len(free) < 2:
+            out.append(list(cur))
+            return
+        first, rest = free[0], free[1:]
+        rec(rest, cur)
+        for j in rest:
+            if frozenset((first, j)) in forbid:
+                continue
+            cur.append((first, j))
+            rec([x for x in rest if x != j], cur)
+            cur.pop()
+
+    rec(list(range(k)), [])
+    return out
+
+
+def _pair_junction(
+    g: SkeletonGraph, n: int, p: TraceParams, geoms: dict[Arm, _ArmGeom], default_hw: float
+) -> tuple[list[tuple[Arm, Arm]], float]:
+    """Pair the arms at junction ``n`` by least total bending; return pairs and a confidence."""
+    arms = g.incident(n)
+    hw = local_halfwidth(g, n, default_hw)
+    for a in arms:
+        geoms[a] = _arm_geometry(g, a, hw, p)
+    k = len(arms)
+    forbid = {frozenset((i, j)) for i, j in itertools.combinations(range(k), 2)
+              if arms[i][0] == arms[j][0]}
+    if k > 10:  # too many to enumerate: greedy by cost
+        return _greedy_pairs(arms, geoms, forbid), 0.5
+    cost = np.full((k, k), np.inf)
+    for i, j in itertools.combinations(range(k), 2):
+        gi, gj = geoms[arms[i]], geoms[arms[j]]
+        c = _turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir)
+        cost[i, j] = cost[j, i] = c
+    options = _matchings(k, forbid)
+    if not options:
+        return [], 1.0
+    # An arm left unpaired ends a cable there; it costs as much as a pair turning about 63
+    # degrees at both ends, so that no cable is made to turn back into another.
+    totals = sorted((sum(cost[i, j] for i, j in mt) + _UNPAIRED * (k - 2 * len(mt)), idx)
+                    for idx, mt in enumerate(options))
+    best = options[totals[0][1]]
+    margin = totals[1][0] - totals[0][0] if len(totals) > 1 else np.pi
+    conf = 0.5 + 0.5 * float(np.clip(margin / 1.0, 0.0, 1.0))
+    return [(arms[i], arms[j]) for i, j in best], conf
+
+
+def _greedy_pairs(arms: list[Arm], geoms: dict[Arm, _ArmGeom],
+                  forbid: set[frozenset[int]]) -> list[tuple[Arm, Arm]]:
+    cands = []
+    for i, j in itertools.combinations(range(len(arms)), 2):
+        if frozenset((i, j)) in forbid:
+            continue
+        gi, gj = geoms[arms[i]], geoms[arms[j]]
+        cands.append((_turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir), i, j))
+    cands.sort()
+    used: set[int] = set()
+    out = []
+    for _, i, j in cands:
+        if i not in used and j not in used:
+            used |= {i, j}
+            out.append((arms[i], arms[j]))
+    return out
+
+
+# --- path assembly ---------------------------------------------------------------------------
+
+
+def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
+    """Follow edges through the junction pairings into paths (closed loops opened once)."""
+    hws = [edge_halfwidth(g, e) for e in g.edges.values()]
+    default_hw = float(np.median(hws)) if hws else 1.0
+    geoms: dict[Arm, _ArmGeom] = {}
+    link: dict[Arm, Arm] = {}
+    conf_at: dict[Arm, float] = {}
+    for n, node in g.nodes.items():
+        if node.kind != JUNCTION or len(g.incident(n)) < 3:
+            continue
+        pairs, conf = _pair_junction(g, n, p, geoms, default_hw)
+        for a, b in pairs:
+            link[a], link[b] = b, a
+            conf_at[a] = conf_at[b] = conf
+
+    def kept(arm_in: Arm) -> FloatArray:
+        """Points of the edge entered at ``arm_in``, trimmed at junction ends."""
+        eid, side = arm_in
+        pts = oriented(g.edges[eid], side)
+        s = _arclen(pts)
+        t0 = geoms[arm_in].trim_px if arm_in in geoms else 0.0
+        far = (eid, 1 - side)
+        t1 = float(s[-1]) - (geoms[far].trim_px if far in geoms else 0.0)
+        sel = (s >= t0 - 1e-9) & (s <= t1 + 1e-9)
+        return pts[sel] if sel.any() else pts[[len(pts) // 2]]
+
+    visited: set[int] = set()
+    pieces: list[_Piece] = []
+
+    def walk(start: Arm) -> _Piece:
+        parts: list[FloatArray] = []
+        factors: list[float] = []
+        arm = start
+        closed = False
+        while True:
+            eid, side = arm
+            visited.add(eid)
+            parts.append(kept(arm))
+            out_arm = (eid, 1 - side)
+            nxt = link.get(out_arm)
+            if nxt is None:
+                break
+            if nxt[0] in visited:
+                closed = nxt == start
+                break
+            ga, gb = geoms[out_arm], geoms[nxt]
+            parts.append(_hermite(ga.anchor, -ga.out_dir, gb.anchor, gb.out_dir))
+            factors.append(conf_at[out_arm])
+            arm = nxt
+        rc = np.concatenate([q for q in parts if len(q)]) if parts else np.zeros((0, 2))
+        return _Piece(rc=rc, factors=factors, closed=closed)
+
+    # Open paths start at free edge ends: END nodes and unpaired junction arms.
+    for eid in sorted(g.edges):
+        for side in (0, 1):
+            if eid in visited:
+                continue
+            arm = (eid, side)
+            n = g.edges[eid].end_node(side)
+            if g.nodes[n].kind == JUNCTION and arm in link:
+                continue
+            pieces.append(walk(arm))
+    # What is left are closed loops.
+    for eid in sorted(g.edges):
+        if eid not in visited:
+            pc = walk((eid, 0))
+            pc.closed = True
+            pc.factors.append(0.7)
+            pieces.append(pc)
+    return [pc for pc in pieces if len(pc.rc) >= 2]
+
+
+# --- gaps ------------------------------------------------------------------------------------
+
+
+def _end_geom(rc: FloatArray, at_start: bool, fit_px: float,
+              trim_px: float) -> tuple[FloatArray, FloatArray]:
+    """Return a path's end point and the unit direction out of the path there.
+
+    The last ``trim_px`` are skipped: a skeleton cut by an occluder curls towards a corner.
+    """
+    pts = rc if at_start else rc[::-1]
+    s = _arclen(pts)
+    i = min(int(np.searchsorted(s, trim_px)), len(pts) - 1)
+    seg = pts[(s >= s[i]) & (s <= s[i] + max(fit_px, 3.0))]
+    if len(seg) < 2:
+        seg = pts[:2]
+    return pts[i], -_fit_direction(seg)
+
+
+def _cut(rc: FloatArray, at_start: bool, trim_px: float) -> FloatArray:
+    """Drop the first (or last) ``trim_px`` of arc length of a path."""
+    s = _arclen(rc)
+    if at_start:
+        out: FloatArray = rc[s >= min(trim_px, float(s[-1]))]
+        return out
+    return rc[s <= max(float(s[-1]) - trim_px, 0.0)]
+
+
+def _gap_cost(pa: FloatArray, da: FloatArray, pb: FloatArray, db: FloatArray, slack: float,
+              max_gap: float, max_turn: float, trimmed: float = 0.0) -> float | None:
+    """Return the cost of bridging end a (at pa, pointing out along da) to end b, or None.
+
+    ``slack`` (px, the two half widths) is forgiven in the gap and in the sideways offsets:
+    an occluder's edge cuts a cable obliquely, which moves the skeleton end across the cable.
+    ``trimmed`` (px) was cut from the two ends and does not count in the gap either.
+    """
+    chord = pb - pa
+    dist = float(np.hypot(*chord))
+    gap = max(0.0, dist - slack - trimmed)
+    if gap > max_gap:
+        return None
+    turn = _angle(da, -db)
+    if turn > max_turn:
+        return None
+    cost = turn**2
+    for d, sign in ((da, 1.0), (db, -1.0)):
+        ahead = sign * float(np.dot(d, chord))
+        side = abs(float(d[0] * chord[1] - d[1] * chord[0]))
+        if ahead < -slack:
+            return None
+        off = float(np.arctan2(max(0.0, side - slack), max(ahead, 1.0)))
+        if off > max_turn:
+            return None
+        cost += off**2
+    return cost + 0.5 * (gap / max_gap) ** 2
+
+
+def _bridge(pieces: list[_Piece], g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
+    """Join path ends that line up across gaps up to ``max_gap_px``, least bending first."""
+    open_idx = [i for i, pc in enumerate(pieces) if not pc.closed]
+    if len(open_idx) < 2 or p.max_gap_px <= 0:
+        return pieces
+    max_turn = np.deg2rad(p.max_gap_angle_deg)
+    ends: list[tuple[int, int, FloatArray, FloatArray, float]] = []  # piece, end, pos, dir, hw
+    trim: dict[int, float] = {}
+    for i in open_idx:
+        hw = float(np.median(g.halfwidth_along(pieces[i].rc)))
+        fit = max(8.0, p.fit_factor * 2.0 * hw)
+        trim[i] = min(1.5 * hw, 0.2 * float(_arclen(pieces[i].rc)[-1]))
+        for which in (0, 1):
+            pos, d = _end_geom(pieces[i].rc, which == 0, fit, trim[i])
+            ends.append((i, which, pos, d, hw))
+    out_dir = {(i, w): d for i, w, _, d, _ in ends}
+    cands = []
+    for (ia, wa, pa, da, ha), (ib, wb, pb, db, hb) in itertools.combinations(ends, 2):
+        if ia == ib:
+            continue
+        cost = _gap_cost(pa, da, pb, db, ha + hb, p.max_gap_px, max_turn, trim[ia] + trim[ib])
+        if cost is not None:
+            cands.append((cost, float(np.hypot(*(pb - pa))), ia, wa, ib, wb))
+    cands.sort(key=lambda c: c[0])
+    # Union-find over pieces; each end joins at most once.
+    parent = list(range(len(pieces)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    joined: dict[tuple[int, int], tuple[int, int, float]] = {}
+    for cost, gap, ia, wa, ib, wb in cands:
+        if (ia, wa) in joined or (ib, wb) in joined or root(ia) == root(ib):
+            continue
+        parent[root(ia)] = root(ib)
+        f = float(np.clip(1.0 - 0.3 * gap / p.max_gap_px - 0.15 * cost, 0.3, 1.0))
+        joined[(ia, wa)] = (ib, wb, f)
+        joined[(ib, wb)] = (ia, wa, f)
+    if not joined:
+        return pieces
+    for (i, which) in joined:
+        pieces[i].rc = _cut(pieces[i].rc, which == 0, trim[i])
+    out = [pc for i, pc in enumerate(pieces) if pc.closed]
+    done: set[int] = set()
+    for i in open_idx:
+        if i in done:
+            continue
+        # Walk to one free end of this chain of pieces, then along it.
+        cur, end_in = i, 0
+        seen = {i}
+        while (cur, end_in) in joined:
+            nb, nbw, _ = joined[(cur, end_in)]
+            if nb in seen:
+                break
+            seen.add(nb)
+            cur, end_in = nb, 1 - nbw
+        # Now (cur, end_in) is a free end; traverse from it.
+        parts: list[FloatArray] = []
+        factors: list[float] = []
+        start_end = end_in
+        prev_dir = np.zeros(2)
+        while True:
+            done.add(cur)
+            pts = pieces[cur].rc if start_end == 0 else pieces[cur].rc[::-1]
+            factors += pieces[cur].factors
+            if parts:  # leave the previous piece along its end direction, enter this one
+                d_in = -out_dir[(cur, start_end)]
+                parts.append(_hermite(parts[-1][-1], prev_dir, pts[0], d_in))
+            parts.append(pts)
+            far = (cur, 1 - start_end)
+            prev_dir = out_dir.get(far, np.zeros(2))
+            if far not in joined:
+                break
+            nb, nbw, f = joined[far]
+            if nb in done:
+                break
+            factors.append(f)
+            cur, start_end = nb, nbw
+        out.append(_Piece(rc=np.concatenate([q for q in parts if len(q)]), factors=factors))
+    return out
+
+
+# --- output ----------------------------------------------------------------------------------
+
+
+def _smooth(rc: FloatArray, sigma: float) -> FloatArray:
+    """Gaussian-smooth an ordered (K, 2) polyline, keeping its end points in place."""
+    if len(rc) < 5 or sigma <= 0:
+        return rc
+    k = min(len(rc) - 1, int(np.ceil(3 * sigma)))
+    head = 2 * rc[0] - rc[1 : k + 1][::-1]
+    tail = 2 * rc[-1] - rc[-k - 1 : -1][::-1]
+    ext = np.concatenate([head, rc, tail])
+    sm = gaussian_filter1d(ext, sigma, axis=0, mode="nearest")
+    out: FloatArray = sm[k : k + len(rc)]
+    return out
+
+
+def _resample(rc: FloatArray, step: float) -> FloatArray:
+    s = _arclen(rc)
+    keep = np.concatenate([[True], np.diff(s) > 1e-9])
+    rc, s = rc[keep], s[keep]
+    if len(rc) < 2:
+        return rc
+    n = max(2, int(np.ceil(s[-1] / step)) + 1)
+    t = np.linspace(0.0, float(s[-1]), n)
+    return np.stack([np.interp(t, s, rc[:, 0]), np.interp(t, s, rc[:, 1])], axis=1)
+
+
+def _centreline(pc: _Piece, g: SkeletonGraph, p: TraceParams) -> Centreline | None:
+    """Smooth, resample and score a path; convert rc to xy."""
+    raw = _resample(pc.rc, 1.0)
+    if len(raw) < 2:
+        return None
+    hw_samples = g.halfwidth_along(raw).astype(np.float64)
+    inside = hw_samples[hw_samples > 0]
+    hw = float(np.median(inside)) if len(inside) else 1.0
+    sm = _resample(_smooth(raw, float(np.clip(0.8 * hw, 1.5, 6.0))), p.step_px)
+    xy = np.ascontiguousarray(sm[:, ::-1], dtype=np.float64)
+    length = float(_arclen(sm)[-1])
+    conf = float(np.prod(pc.factors)) if pc.factors else 1.0
+    # Width consistency: a steady width reads as one cable; blobs and drop-outs do not.
+    if len(inside) > 4:
+        cv = float(np.std(inside)) / max(float(np.mean(inside)), 1e-6)
+        conf *= float(np.clip(1.2 - cv, 0.5, 1.0))
+    conf *= len(inside) / len(hw_samples)  # the fraction of the path on the mask
+    return Centreline(points_px=xy, points_mm=None, length_px=length, length_mm=None,
+                      confidence=float(np.clip(conf, 0.0, 1.0)))

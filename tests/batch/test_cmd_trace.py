@@ -1,0 +1,96 @@
+"""``batch trace``: called through ``batch.cli.main`` on image files written in tmp_path."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import pytest
+from scipy.spatial import cKDTree
+
+from batch.cli import main
+
+FloatArray = npt.NDArray[np.float64]
+T = np.linspace(0.0, 1.0, 2000)
+
+
+def loop() -> FloatArray:
+    """A cable that crosses itself once."""
+    th = 2 * np.pi * T
+    return np.stack([80 + 480 * T + 130 * np.sin(th), 330 - 100 * (1 - np.cos(th))], axis=1)
+
+
+def write(path: Path, img: npt.NDArray[np.uint8]) -> Path:
+    assert cv2.imwrite(str(path), img)
+    return path
+
+
+def mask_file(tmp_path: Path, curves: list[FloatArray], width: int = 8) -> Path:
+    m = np.zeros((480, 640), np.uint8)
+    for c in curves:
+        cv2.polylines(m, [np.round(c).astype(np.int32)], False, 255, width)
+    return write(tmp_path / "mask.png", m)
+
+
+def test_mask_json_self_crossing_loop_is_one_path(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    c = loop()
+    path = mask_file(tmp_path, [c])
+    assert main(["trace", str(path), "--mask", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc) == {"paths", "time_ms"}
+    assert len(doc["paths"]) == 1
+    (p,) = doc["paths"]
+    assert set(p) == {"points_px", "length_px", "confidence"}
+    pts = np.asarray(p["points_px"], np.float64)
+    assert pts.ndim == 2
+    assert pts.shape[1] == 2
+    d, _ = cKDTree(c).query(pts)
+    assert float(d.max()) < 4.0  # x, y in pixels, following the drawn curve
+    true_len = float(np.hypot(*np.diff(c, axis=0).T).sum())
+    assert abs(p["length_px"] - true_len) / true_len < 0.05
+    assert 0.0 <= p["confidence"] <= 1.0
+    assert doc["time_ms"] >= 0.0
+
+
+def test_mask_json_lists_paths_longest_first(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    a = np.stack([60 + 520 * T, 80 + 320 * T], axis=1)
+    b = np.stack([200 + 200 * T, 400 - 300 * T], axis=1)
+    path = mask_file(tmp_path, [b, a])
+    assert main(["trace", str(path), "--mask", "--json"]) == 0
+    lengths = [p["length_px"] for p in json.loads(capsys.readouterr().out)["paths"]]
+    assert len(lengths) == 2
+    assert lengths[0] > lengths[1]
+
+
+def test_photo_text_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    img = np.full((480, 640, 3), (150, 160, 170), np.uint8)
+    cv2.polylines(img, [np.round(loop()).astype(np.int32)], False, (40, 40, 210), 9)
+    path = write(tmp_path / "photo.jpg", img)
+    assert main(["trace", str(path), "--color", "red"]) == 0
+    out = capsys.readouterr().out
+    assert "1 path(s)" in out
+    assert "length" in out
+    assert main(["trace", str(path), "--color", "blue", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["paths"] == []
+
+
+def test_unreadable_file_is_an_error_naming_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "not-an-image.png"
+    bad.write_text("hello")
+    assert main(["trace", str(bad), "--mask"]) == 2
+    assert repr(str(bad)) in capsys.readouterr().err
+    missing = tmp_path / "missing.png"
+    assert main(["trace", str(missing)]) == 2
+    assert repr(str(missing)) in capsys.readouterr().err
+
+
+def test_bad_colour_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = write(tmp_path / "photo.png", np.zeros((50, 60, 3), np.uint8))
+    assert main(["trace", str(path), "--color", "mauve"]) == 2
+    assert "'mauve'" in capsys.readouterr().err

@@ -1,0 +1,200 @@
+"""``batch run`` end to end on rendered photos and a real ROS2 bag."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from batch.cli import main
+from data.board import load_board
+from data.synth import render_scene
+
+BOARD = load_board("nist-atb3")
+GOAL_PATH = [[-30, 200], [100, 200], [200, 180], [300, 220], [410, 200]]
+
+
+def _scenes(folder: Path, n: int, seed: int = 3) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        scene = render_scene(BOARD, rng, size=(960, 540), difficulty=0.0, tunnels=0,
+                             color="red")
+        p = folder / f"scene_{k:02d}.jpg"
+        p.write_bytes(scene.jpeg)
+        out.append(p)
+    return out
+
+
+def _goal(tmp_path: Path, **extra: object) -> Path:
+    p = tmp_path / "goal.json"
+    p.write_text(json.dumps({"board": "nist-atb3", "goal": {"path_mm": GOAL_PATH},
+                             "cable": {"color": "auto"}, **extra}))
+    return p
+
+
+@pytest.fixture(scope="module")
+def images(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("imgs") / "images"
+    _scenes(folder, 3)
+    (folder / "notes.txt").write_text("not an image")
+    (folder / "empty.png").write_bytes(b"")
+    good = (folder / "scene_00.jpg").read_bytes()
+    (folder / "sub").mkdir()
+    (folder / "sub" / "truncated.jpg").write_bytes(good[: len(good) // 3])
+    return folder
+
+
+def _report(out: Path) -> list[dict[str, object]]:
+    rows: list[dict[str, object]] = pq.read_table(out / "report.parquet").to_pylist()
+    return rows
+
+
+def test_run_writes_a_row_per_frame_and_the_outputs(images: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    status = main(["run", str(images), "--goal", str(_goal(tmp_path)), "--out", str(out),
+                   "--workers", "1", "--overlays"])
+    rows = _report(out)
+    by_name = {Path(str(r["source"])).name: r for r in rows}
+    assert set(by_name) == {"scene_00.jpg", "scene_01.jpg", "scene_02.jpg", "notes.txt",
+                            "empty.png", "truncated.jpg"}
+    assert status == 3  # the bad files failed
+    for bad in ("notes.txt", "empty.png", "truncated.jpg"):
+        assert by_name[bad]["status"] == "decode_error"
+        assert by_name[bad]["error"]
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert len(ok) >= 2
+    for r in ok:
+        stem = Path(str(r["source"])).stem
+        assert (out / "actions" / f"{stem}.csv").is_file()
+        actions = pq.read_table(out / "actions" / f"{stem}.parquet")
+        assert actions.num_rows == r["n_actions"]
+        assert (out / "overlays" / f"{stem}.png").is_file()
+        assert isinstance(r["current_sequence"], str)
+        assert r["goal_sequence"]
+        assert (r["cost"] == 0) == bool(r["done"])
+    info = json.loads((out / "run.json").read_text())
+    assert info["counts"]["frames"] == 6
+    assert "numpy" in info["versions"]
+    assert "decode_error" in (out / "run.log").read_text()
+    # The schema does not depend on the data.
+    assert pq.read_schema(out / "report.parquet").field("cost").type == "double"
+
+
+def test_rerun_skips_done_frames_and_force_redoes_them(images: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    goal = str(_goal(tmp_path))
+    main(["run", str(images), "--goal", goal, "--out", str(out), "--workers", "1"])
+    first = _report(out)
+    main(["run", str(images), "--goal", goal, "--out", str(out), "--workers", "1"])
+    info = json.loads((out / "run.json").read_text())
+    assert info["counts"]["skipped_already_done"] == 6
+    strip = [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in first]
+    assert [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in _report(out)] == strip
+    main(["run", str(images), "--goal", goal, "--out", str(out), "--workers", "1", "--force"])
+    info = json.loads((out / "run.json").read_text())
+    assert info["counts"]["skipped_already_done"] == 0
+    assert len(_report(out)) == 6
+
+
+def test_two_workers_give_the_same_report(images: Path, tmp_path: Path) -> None:
+    goal = str(_goal(tmp_path))
+    main(["run", str(images), "--goal", goal, "--out", str(tmp_path / "a"), "--workers", "1"])
+    main(["run", str(images), "--goal", goal, "--out", str(tmp_path / "b"), "--workers", "2"])
+
+    def strip(rows: list[dict[str, object]]) -> list[dict[str, object]]:
+        return [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in rows]
+
+    assert strip(_report(tmp_path / "a")) == strip(_report(tmp_path / "b"))
+
+
+def test_bad_goal_exits_2_before_any_frame(images: Path, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    goal = tmp_path / "goal.json"
+    goal.write_text(json.dumps({"board": "nist-atb3", "goal": {"path_mm": [[0, 0]]}}))
+    out = tmp_path / "out"
+    assert main(["run", str(images), "--goal", str(goal), "--out", str(out)]) == 2
+    assert "$.goal.path_mm" in capsys.readouterr().err
+    assert not (out / "report.csv").exists()
+
+
+def test_missing_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["run", str(tmp_path / "nope"), "--goal", str(_goal(tmp_path)),
+                 "--out", str(tmp_path / "out")]) == 2
+    assert "nope" in capsys.readouterr().err
+
+
+def test_sigkill_mid_run_then_rerun_gives_a_complete_report(tmp_path: Path) -> None:
+    folder = tmp_path / "many"
+    paths = _scenes(folder, 10, seed=11)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "batch", "run", str(folder), "--goal", str(_goal(tmp_path)),
+           "--out", str(out), "--workers", "1", "-q"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    manifest = out / "manifest.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if manifest.exists() and manifest.read_bytes().count(b"\n") >= 1:
+            break
+        time.sleep(0.02)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (out / "report.csv").exists()
+    done_before = manifest.read_bytes().count(b"\n")
+    assert 1 <= done_before < len(paths)
+    rerun = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert rerun.returncode in (0, 3), rerun.stderr
+    rows = _report(out)
+    keys = [(r["source"], r["frame"]) for r in rows]
+    assert len(keys) == len(set(keys)) == len(paths)
+    info = json.loads((out / "run.json").read_text())
+    assert info["counts"]["skipped_already_done"] == done_before
+    leftovers = [p for p in out.rglob("*") if p.name.startswith(".") or p.suffix == ".tmp"]
+    assert not leftovers
+
+
+def _write_bag(path: Path, images: list[np.ndarray]) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    img_t = ts.types["sensor_msgs/msg/Image"]
+    header_t = ts.types["std_msgs/msg/Header"]
+    time_t = ts.types["builtin_interfaces/msg/Time"]
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection("/camera/image", img_t.__msgtype__, typestore=ts)
+        for k, img in enumerate(images):
+            t_ns = 1_000_000_000 + k * 100_000_000
+            h, w = img.shape[:2]
+            msg = img_t(header=header_t(stamp=time_t(sec=t_ns // 10**9, nanosec=t_ns % 10**9),
+                                        frame_id="cam"),
+                        height=h, width=w, encoding="bgr8", is_bigendian=0, step=w * 3,
+                        data=np.ascontiguousarray(img).reshape(-1))
+            writer.write(conn, t_ns, ts.serialize_cdr(msg, img_t.__msgtype__))
+
+
+def test_ros2_bag_frames_stream_into_the_report(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    imgs = [render_scene(BOARD, rng, size=(960, 540), difficulty=0.0, tunnels=0,
+                         color="blue").image for _ in range(3)]
+    bag = tmp_path / "bag"
+    _write_bag(bag, imgs)
+    out = tmp_path / "out"
+    main(["run", str(bag), "--goal", str(_goal(tmp_path)), "--out", str(out),
+          "--workers", "1"])
+    rows = _report(out)
+    assert [r["frame"] for r in rows] == [0, 1, 2]
+    assert [r["timestamp_ns"] for r in rows] == [1_000_000_000, 1_100_000_000, 1_200_000_000]
+    names = sorted(p.name for p in (out / "actions").glob("*.csv"))
+    assert all(n.startswith("bag_") for n in names)
+    assert sum(r["status"] == "ok" for r in rows) >= 2

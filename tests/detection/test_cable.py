@@ -1,0 +1,129 @@
+"""Segmenting rendered colour photos: a coloured cable on a textured board."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import pytest
+from scipy.spatial import cKDTree
+
+from data.errors import InputError
+from data.types import Failure, FailureReason
+from detection.cable import CableColor, parse_color, segment_cable, trace_image
+
+FloatArray = npt.NDArray[np.float64]
+T = np.linspace(0.0, 1.0, 1500)
+RED = (40, 40, 210)  # BGR
+BLUE = (200, 90, 30)
+
+
+def curve(phase: float = 0.0, y0: float = 240.0) -> FloatArray:
+    return np.stack([70 + 500 * T, y0 + 90 * np.sin(2 * np.pi * (1.1 * T + phase))], axis=1)
+
+
+def board(seed: int = 3) -> npt.NDArray[np.uint8]:
+    """A grey-beige textured board with dark holes and a white component: no cable colours."""
+    rng = np.random.default_rng(seed)
+    base = np.full((480, 640, 3), (150, 160, 170), np.float64)
+    grain = cv2.GaussianBlur(rng.normal(0, 25, (480, 640)), (0, 0), 2.0)
+    img = base + grain[..., None] + rng.normal(0, 6, (480, 640, 3))
+    out = np.clip(img, 0, 255).astype(np.uint8)
+    for x in range(40, 640, 80):
+        for y in range(40, 480, 80):
+            cv2.circle(out, (x, y), 6, (35, 35, 35), -1)  # holes of the board
+    cv2.rectangle(out, (480, 30), (600, 110), (235, 235, 235), -1)  # a white component
+    return out
+
+
+def draw(img: npt.NDArray[np.uint8], c: FloatArray, bgr: tuple[int, int, int],
+         width: int = 9) -> npt.NDArray[np.bool_]:
+    cv2.polylines(img, [np.round(c).astype(np.int32)], False, bgr, width, cv2.LINE_AA)
+    truth = np.zeros(img.shape[:2], np.uint8)
+    cv2.polylines(truth, [np.round(c).astype(np.int32)], False, 1, width)
+    return truth > 0
+
+
+def iou(a: npt.NDArray[np.bool_], b: npt.NDArray[np.bool_]) -> float:
+    return float((a & b).sum() / max(1, (a | b).sum()))
+
+
+@pytest.mark.parametrize("color", ["red", "#d22828", "auto"])
+def test_cable_on_textured_board(color: str) -> None:
+    img = board()
+    truth = draw(img, curve(), RED)
+    mask = segment_cable(img, color)
+    assert not isinstance(mask, Failure), mask
+    assert mask.shape == truth.shape
+    assert mask.dtype == np.bool_
+    assert iou(mask, truth) > 0.75
+
+
+def test_auto_picks_the_cable_not_the_board() -> None:
+    img = board(seed=11)
+    cv2.rectangle(img, (0, 0), (639, 60), (200, 90, 30), -1)  # a wide blue band: not a cable
+    truth = draw(img, curve(y0=260), RED)
+    mask = segment_cable(img, "auto")
+    assert not isinstance(mask, Failure)
+    assert iou(mask, truth) > 0.75
+
+
+def test_wrong_colour_is_no_cable() -> None:
+    img = board()
+    draw(img, curve(), RED)
+    out = segment_cable(img, "blue")
+    assert isinstance(out, Failure)
+    assert out.reason is FailureReason.NO_CABLE
+    empty = segment_cable(board(), "auto")
+    assert isinstance(empty, Failure)
+    assert empty.reason is FailureReason.NO_CABLE
+
+
+def test_two_cables_are_ambiguous_when_one_is_expected() -> None:
+    img = board()
+    draw(img, curve(0.0, 170), RED)
+    draw(img, curve(0.5, 320), BLUE)
+    out = segment_cable(img, "auto")
+    assert isinstance(out, Failure)
+    assert out.reason is FailureReason.AMBIGUOUS_CABLE
+    img2 = board()
+    draw(img2, curve(0.0, 150), RED)
+    draw(img2, curve(0.0, 340), RED)
+    same = segment_cable(img2, "red")
+    assert isinstance(same, Failure)
+    assert same.reason is FailureReason.AMBIGUOUS_CABLE
+    both = segment_cable(img2, "red", max_cables=2)
+    assert not isinstance(both, Failure)
+
+
+def test_exclude_drops_pixels() -> None:
+    img = board()
+    truth = draw(img, curve(), RED)
+    exclude = np.zeros(truth.shape, np.bool_)
+    exclude[:, 300:325] = True  # a component lying on the cable
+    mask = segment_cable(img, "red", exclude=exclude)
+    assert not isinstance(mask, Failure)
+    assert not (mask & exclude).any()
+    assert iou(mask, truth & ~exclude) > 0.75
+
+
+def test_trace_image_follows_the_cable() -> None:
+    img = board()
+    c = curve()
+    draw(img, c, RED)
+    paths = trace_image(img, "auto")
+    assert len(paths) == 1
+    d, _ = cKDTree(c).query(paths[0].points_px)
+    assert float(d.mean()) < 1.5
+    assert trace_image(board(), "red") == []
+
+
+def test_colour_names() -> None:
+    assert parse_color("auto") is None
+    assert parse_color("Red") is CableColor.RED
+    assert parse_color("gray") is CableColor.GREY
+    assert parse_color("#ff8000") == (0, 128, 255)
+    with pytest.raises(InputError, match=r"'mauve'.*red"):
+        parse_color("mauve")
+    with pytest.raises(InputError, match="shape"):
+        segment_cable(np.zeros((10, 10), np.uint8), "red")

@@ -1,0 +1,270 @@
+"""Tracing rendered masks of known curves: one path per cable, straight through crossings."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+import pytest
+from scipy.spatial import cKDTree
+
+from data.types import Centreline
+from detection.skeleton import build_graph, clean_mask, skeletonise
+from detection.trace import trace_mask
+
+FloatArray = npt.NDArray[np.float64]
+T = np.linspace(0.0, 1.0, 2000)
+
+
+def sine() -> FloatArray:
+    return np.stack([60 + 500 * T, 240 + 80 * np.sin(2 * np.pi * 1.2 * T)], axis=1)
+
+
+def loop() -> FloatArray:
+    """A curve that crosses itself once, at some 80 degrees (see ``self_crossing``)."""
+    th = 2 * np.pi * T
+    return np.stack([80 + 480 * T + 130 * np.sin(th), 330 - 100 * (1 - np.cos(th))], axis=1)
+
+
+def self_crossing(c: FloatArray) -> FloatArray:
+    """Return where a curve crosses itself: its closest pair of points far apart along it."""
+    half = len(c) // 2
+    d, j = cKDTree(c[half:]).query(c[: half - 200])
+    i = int(np.argmin(d))
+    out: FloatArray = 0.5 * (c[i] + c[half + j[i]])
+    return out
+
+
+def line(x0: float, y0: float, x1: float, y1: float, bow: float = 0.0) -> FloatArray:
+    """A straight segment, bowed sideways by ``bow`` px at its middle."""
+    p = np.stack([x0 + (x1 - x0) * T, y0 + (y1 - y0) * T], axis=1)
+    n = np.array([-(y1 - y0), x1 - x0]) / np.hypot(x1 - x0, y1 - y0)
+    out: FloatArray = p + bow * np.sin(np.pi * T)[:, None] * n
+    return out
+
+
+def render(curves: list[FloatArray], width: int, shape: tuple[int, int] = (480, 640)) -> (
+        npt.NDArray[np.uint8]):
+    m = np.zeros(shape, np.uint8)
+    for c in curves:
+        cv2.polylines(m, [np.round(c).astype(np.int32)], False, 255, width)
+    return m
+
+
+def length(c: FloatArray) -> float:
+    return float(np.hypot(*np.diff(c, axis=0).T).sum())
+
+
+def dist_to(curve: FloatArray, pts: FloatArray) -> FloatArray:
+    d, _ = cKDTree(curve).query(pts)
+    out: FloatArray = d
+    return out
+
+
+def covers(path: Centreline, curve: FloatArray, tol: float) -> bool:
+    """Return whether the path follows the curve end to end (both ways within ``tol``)."""
+    there = np.mean(dist_to(curve, path.points_px) <= tol)
+    back = np.mean(dist_to(path.points_px, curve) <= tol)
+    return bool(there >= 0.97 and back >= 0.97)
+
+
+def assert_one_each(paths: list[Centreline], curves: list[FloatArray], tol: float) -> None:
+    assert len(paths) == len(curves), [p.length_px for p in paths]
+    for c in curves:
+        assert sum(covers(p, c, tol) for p in paths) == 1
+
+
+@pytest.mark.parametrize("width", [3, 8, 15, 25])
+def test_single_curve_length_and_distance(width: int) -> None:
+    c = sine()
+    paths = trace_mask(render([c], width))
+    assert len(paths) == 1
+    p = paths[0]
+    assert abs(p.length_px - length(c)) / length(c) < 0.05
+    assert float(dist_to(c, p.points_px).mean()) < 1.0
+    assert covers(p, c, max(2.0, width / 2))
+
+
+def test_centreline_record() -> None:
+    c = sine()
+    (p,) = trace_mask(render([c], 6) > 0)  # bool masks as well as uint8
+    assert p.points_px.dtype == np.float64
+    assert p.points_px.shape[1] == 2
+    assert p.points_mm is None
+    assert p.length_mm is None
+    assert 0.0 <= p.confidence <= 1.0
+    # x is the column: the path runs from x = 60 to x = 560, within the 640-wide frame.
+    ends = sorted([p.points_px[0, 0], p.points_px[-1, 0]])
+    assert ends[0] == pytest.approx(60, abs=4)
+    assert ends[1] == pytest.approx(560, abs=4)
+    seg = np.diff(p.points_px, axis=0)
+    assert float(np.hypot(*seg.T).max()) < 2.5  # ordered: consecutive points are neighbours
+
+
+@pytest.mark.parametrize("width", [4, 10, 18])
+def test_self_crossing_loop_is_one_path_through_the_crossing(width: int) -> None:
+    c = loop()
+    paths = trace_mask(render([c], width))
+    assert len(paths) == 1
+    p = paths[0]
+    assert covers(p, c, max(3.0, width / 2))
+    assert abs(p.length_px - length(c)) / length(c) < 0.05
+    # The path passes the crossing twice: two separate runs of points near it.
+    near = np.hypot(*(p.points_px - self_crossing(c)).T) < 6
+    runs = np.count_nonzero(np.diff(near.astype(np.int8)) == 1) + int(near[0])
+    assert runs == 2
+
+
+@pytest.mark.parametrize("width", [3, 8, 16, 25])
+def test_x_crossing_gives_two_straight_paths(width: int) -> None:
+    a = line(60, 80, 580, 400, bow=20)
+    b = line(60, 400, 580, 80, bow=-30)
+    paths = trace_mask(render([a, b], width))
+    assert_one_each(paths, [a, b], max(3.0, width / 2))
+
+
+@pytest.mark.parametrize("angle_deg", [25, 45, 90])
+def test_crossing_angles(angle_deg: float) -> None:
+    t = np.deg2rad(angle_deg)
+    a = line(100, 240, 540, 240)
+    b = line(320 - 220 * np.cos(t), 240 - 220 * np.sin(t), 320 + 220 * np.cos(t),
+             240 + 220 * np.sin(t))
+    paths = trace_mask(render([a, b], 8))
+    assert_one_each(paths, [a, b], 4.0)
+
+
+def test_three_cables_two_crossings() -> None:
+    a = line(40, 100, 600, 120, bow=15)
+    b = line(40, 380, 600, 360, bow=-15)
+    c = line(200, 20, 420, 460, bow=40)
+    paths = trace_mask(render([a, b, c], 7))
+    assert_one_each(paths, [a, b, c], 4.0)
+
+
+def test_three_cables_crossing_near_one_point() -> None:
+    a = line(60, 80, 580, 400)
+    b = line(60, 400, 580, 80, bow=-30)
+    c = line(320, 40, 320, 440, bow=40)
+    paths = trace_mask(render([a, b, c], 8))
+    assert_one_each(paths, [a, b, c], 4.0)
+
+
+def test_touching_cables_stay_separate() -> None:
+    w = 8
+    a = np.stack([60 + 520 * T, 200 - 120 * (2 * T - 1) ** 2 + 120], axis=1)  # dips to y 320
+    b = np.stack([60 + 520 * T, 330 + w + 120 * (2 * T - 1) ** 2 - 120], axis=1)
+    m = render([a, b], w)
+    n, _ = cv2.connectedComponents(m)
+    assert n == 2  # the two cables touch: one component
+    paths = trace_mask(m)
+    assert_one_each(paths, [a, b], 4.0)
+
+
+@pytest.mark.parametrize("gap", [8, 20, 35])
+def test_gap_is_bridged(gap: int) -> None:
+    c = sine()
+    m = render([c], 7)
+    x_gap = 300
+    m[:, x_gap : x_gap + gap] = 0
+    paths = trace_mask(m)
+    assert len(paths) == 1
+    assert covers(paths[0], c, 4.0)
+    assert paths[0].confidence < 1.0
+
+
+def test_separate_cables_are_not_bridged() -> None:
+    a = line(60, 100, 300, 100)
+    b = line(330, 300, 580, 300)  # 30 px beyond a's end in x, but 200 px away
+    c = line(60, 200, 300, 200)
+    d = line(320, 260, 560, 400)  # starts 20 px away at 35 degrees off: not a continuation
+    paths = trace_mask(render([a, b, c, d], 6))
+    assert_one_each(paths, [a, b, c, d], 3.0)
+
+
+@pytest.mark.parametrize("width", [6, 12, 20])
+def test_short_stub_is_pruned(width: int) -> None:
+    c = sine()
+    m = render([c], width)
+    base = c[1000]
+    tip = base + np.array([0.0, -float(width)])
+    cv2.line(m, tuple(np.round(base).astype(int)), tuple(np.round(tip).astype(int)), 255,
+             max(2, width // 3))
+    paths = trace_mask(m)
+    assert len(paths) == 1
+    assert float(dist_to(c, paths[0].points_px).max()) < max(2.5, width / 4)
+
+
+def test_long_branch_is_kept() -> None:
+    c = line(60, 240, 580, 240)
+    stem = line(320, 240, 320, 60)
+    paths = trace_mask(render([c, stem], 6))
+    assert len(paths) == 2
+    assert covers(paths[0], c, 3.0)
+
+
+def test_skeleton_is_one_pixel_wide() -> None:
+    m = render([loop(), line(60, 80, 580, 400)], 14) > 0
+    clean, _ = clean_mask(m, min_area_px=20)
+    sk = skeletonise(clean)
+    blocks = sk[:-1, :-1] & sk[1:, :-1] & sk[:-1, 1:] & sk[1:, 1:]
+    assert not blocks.any()
+    assert sk.any()
+    assert not (sk & ~clean).any()
+
+
+@pytest.mark.parametrize("width", [4, 12])
+def test_path_visits_every_skeleton_pixel(width: int) -> None:
+    a = line(60, 80, 580, 400, bow=20)
+    b = line(60, 400, 580, 80, bow=-30)
+    m = render([a, b], width) > 0
+    clean, dt = clean_mask(m, min_area_px=20)
+    sk = skeletonise(clean)
+    g = build_graph(sk, dt)
+    assert len(g.edges) >= 4
+    paths = trace_mask(m)
+    rc = np.argwhere(sk)
+    d = dist_to(np.concatenate([p.points_px for p in paths]), rc[:, ::-1].astype(float))
+    assert float(np.percentile(d, 99)) <= max(2.0, width / 2)
+    assert float(d.max()) <= width
+
+
+def test_tapered_cable() -> None:
+    c = sine()
+    m = np.zeros((480, 640), np.uint8)
+    pts = np.round(c).astype(np.int32)
+    for k, chunk in enumerate(np.array_split(np.arange(len(pts)), 12)):
+        seg = pts[chunk[0] : chunk[-1] + 2]
+        cv2.polylines(m, [seg], False, 255, 3 + 2 * k)  # 3 .. 25 px
+    paths = trace_mask(m)
+    assert len(paths) == 1
+    assert covers(paths[0], c, 6.0)
+    assert abs(paths[0].length_px - length(c)) / length(c) < 0.05
+
+
+def test_noisy_mask() -> None:
+    rng = np.random.default_rng(7)
+    c = loop()
+    w = 14
+    m = render([c], w)
+    # Ragged boundary: random bites and bumps along the edge.
+    for i in rng.integers(0, len(c), 120):
+        off = rng.normal(0, w / 2, 2)
+        cv2.circle(m, tuple(np.round(c[i] + off).astype(int)), int(rng.integers(1, 4)),
+                   int(rng.choice([0, 255])), -1)
+    # Holes inside the cable, away from its edge.
+    for i in rng.integers(0, len(c), 25):
+        cv2.circle(m, tuple(np.round(c[i]).astype(int)), 2, 0, -1)
+    # Specks of background noise.
+    for _ in range(40):
+        x, y = rng.integers(0, 640), rng.integers(0, 480)
+        cv2.circle(m, (int(x), int(y)), 1, 255, -1)
+    paths = trace_mask(m)
+    assert len(paths) == 1
+    assert covers(paths[0], c, 5.0)
+    assert abs(paths[0].length_px - length(c)) / length(c) < 0.05
+
+
+def test_empty_and_bad_masks() -> None:
+    assert trace_mask(np.zeros((100, 120), np.uint8)) == []
+    with pytest.raises(ValueError, match=r"\(H, W\)"):
+        trace_mask(np.zeros((10, 10, 3), np.uint8))
