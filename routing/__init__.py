@@ -1,0 +1,12 @@
+"""From a board's layout to plans: convex regions, the graph G_s, sequences and actions.
+
+``decompose`` splits the board into convex regions, ``graph`` builds G_s, ``encode`` turns a
+cable path into its sequence of vertices, ``levenshtein`` is the paper's modified edit
+distance and ``planner`` turns its edits into pick-and-place actions in board mm.
+"""
+
+from routing.encode import encode_path, reduce_slack, validate_sequence
+from routing.graph import build_graph
+from routing.planner import plan
+
+__all__ = ["build_graph", "encode_path", "plan", "reduce_slack", "validate_sequence"]

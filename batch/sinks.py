@@ -1,0 +1,327 @@
+"""Outputs: atomic file writes, the report and action tables, and the resume journal.
+
+Tables are written with an explicit pyarrow schema, so a CSV or Parquet file has the same
+column types whatever the data (zero rows, all-null columns). Every file is written to a
+temporary file in the same directory, made 0644, fsynced and moved into place with
+``os.replace``, so a reader sees the old file or the new one, never half of one.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Self
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+
+from data.errors import InputError
+from data.types import Action, BoardPose, Sequence
+
+#: One row of a table: column name -> value (None for null).
+Row = dict[str, Any]
+
+#: Mode of every file we write (``tempfile.mkstemp`` makes 0600 files).
+FILE_MODE = 0o644
+
+
+def write_atomic(path: str | Path, content: bytes | str) -> None:
+    """Write ``content`` (text as UTF-8) to ``path`` atomically; make parent directories."""
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    data = content.encode("utf-8") if isinstance(content, str) else content
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fchmod(fh.fileno(), FILE_MODE)
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    _fsync_dir(target.parent)
+
+
+def _fsync_dir(directory: Path) -> None:
+    """Make a rename durable: fsync the directory (not possible everywhere)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+# --- schemas ---------------------------------------------------------------------------------
+
+_MS = [pa.field(n, pa.float64()) for n in ("detect_ms", "encode_ms", "plan_ms", "total_ms")]
+
+#: One row per frame.
+REPORT_SCHEMA = pa.schema([
+    pa.field("source", pa.string(), nullable=False),
+    pa.field("frame", pa.int64(), nullable=False),
+    pa.field("timestamp_ns", pa.int64()),
+    pa.field("status", pa.string(), nullable=False),  # "ok" or a FailureReason value
+    pa.field("error", pa.string()),
+    pa.field("current_sequence", pa.string()),  # "-1 3 5 -1"
+    pa.field("goal_sequence", pa.string()),
+    pa.field("cost", pa.float64()),
+    pa.field("n_actions", pa.int64()),
+    pa.field("done", pa.bool_()),
+    pa.field("next_action", pa.string()),
+    pa.field("reversed", pa.bool_()),
+    *_MS,
+    pa.field("cable_length_mm", pa.float64()),
+    pa.field("confidence", pa.float64()),
+])
+
+#: One row per planned action of a frame; mm in the board frame, px in the frame's image.
+ACTIONS_SCHEMA = pa.schema([
+    pa.field("source", pa.string(), nullable=False),
+    pa.field("frame", pa.int64(), nullable=False),
+    pa.field("step", pa.int64(), nullable=False),
+    pa.field("kind", pa.string(), nullable=False),
+    pa.field("i", pa.int64()),
+    pa.field("j", pa.int64()),
+    pa.field("region_from", pa.int64()),
+    pa.field("region_to", pa.int64()),
+    *(pa.field(f"{w}_{a}_{u}", pa.float64()) for u in ("mm", "px")
+      for w in ("pick", "place") for a in ("x", "y")),
+    pa.field("cost", pa.float64()),
+    pa.field("fixed_before", pa.int64()),
+    pa.field("fixed_after", pa.int64()),
+    pa.field("fixed_before_x_mm", pa.float64()),
+    pa.field("fixed_before_y_mm", pa.float64()),
+    pa.field("fixed_after_x_mm", pa.float64()),
+    pa.field("fixed_after_y_mm", pa.float64()),
+])
+
+
+def sequence_text(seq: Sequence | None) -> str | None:
+    """Return a sequence as the report writes it: ``"-1 3 5 -1"``."""
+    return None if seq is None else " ".join(str(v) for v in seq)
+
+
+def action_text(action: Action) -> str:
+    """Return one line for an action, e.g. ``"replace s3->g4 pick (10.0,20.0) place (...)"``.
+
+    ``s`` indexes the current sequence and ``g`` the matched goal (0-based); points are mm.
+    """
+    px, py = action.pick_mm
+    qx, qy = action.place_mm
+    return (f"{action.kind.value} s{action.i}->g{action.j} pick ({px:.1f},{py:.1f}) "
+            f"place ({qx:.1f},{qy:.1f})")
+
+
+def action_row(source: str, frame: int, action: Action, pose: BoardPose | None) -> Row:
+    """Return an action's row of ``ACTIONS_SCHEMA``; pixel columns need the board ``pose``."""
+    row: Row = {"source": source, "frame": frame, "step": action.step,
+                "kind": action.kind.value, "i": action.i, "j": action.j,
+                "region_from": action.region_from, "region_to": action.region_to,
+                "pick_x_mm": action.pick_mm[0], "pick_y_mm": action.pick_mm[1],
+                "place_x_mm": action.place_mm[0], "place_y_mm": action.place_mm[1],
+                "cost": action.cost, "fixed_before": action.fixed_before,
+                "fixed_after": action.fixed_after}
+    for name, pt in (("fixed_before", action.fixed_before_mm),
+                     ("fixed_after", action.fixed_after_mm)):
+        row[f"{name}_x_mm"] = None if pt is None else pt[0]
+        row[f"{name}_y_mm"] = None if pt is None else pt[1]
+    if pose is not None:
+        px = pose.mm_to_px(np.array([action.pick_mm, action.place_mm], dtype=np.float64))
+        row.update(pick_x_px=float(px[0, 0]), pick_y_px=float(px[0, 1]),
+                   place_x_px=float(px[1, 0]), place_y_px=float(px[1, 1]))
+    return row
+
+
+# --- tables ----------------------------------------------------------------------------------
+
+
+def _clean(value: Any) -> Any:
+    """Map NaN to null: a float column's missing value is null in both formats."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+def to_table(rows: Iterable[Mapping[str, Any]], schema: pa.Schema) -> pa.Table:
+    """Build a table with exactly ``schema``'s columns and types from row dicts.
+
+    Missing keys are null, NaN is null. Raises ValueError for a key the schema does not have
+    or a null in a required column (bugs), and pyarrow's errors for a value of the wrong
+    type.
+    """
+    rows = list(rows)
+    names = set(schema.names)
+    required = [f.name for f in schema if not f.nullable]
+    for n, r in enumerate(rows):
+        extra = set(r) - names
+        if extra:
+            raise ValueError(f"row {n}: unknown columns {sorted(extra)!r}")
+        missing = [c for c in required if _clean(r.get(c)) is None]
+        if missing:
+            raise ValueError(f"row {n}: no value for required columns {missing!r}")
+    cols = {f.name: pa.array([_clean(r.get(f.name)) for r in rows], type=f.type)
+            for f in schema}
+    return pa.Table.from_pydict(cols, schema=schema)
+
+
+def table_csv_bytes(table: pa.Table) -> bytes:
+    """Return the table as CSV (header, then rows; null as an empty field)."""
+    buf = io.BytesIO()
+    pacsv.write_csv(table, buf)
+    return buf.getvalue()
+
+
+def table_parquet_bytes(table: pa.Table) -> bytes:
+    """Return the table as Parquet bytes, keeping its schema."""
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    return buf.getvalue()
+
+
+def write_table(rows: Iterable[Mapping[str, Any]], schema: pa.Schema,
+                csv_path: str | Path | None = None,
+                parquet_path: str | Path | None = None) -> pa.Table:
+    """Write rows as CSV and/or Parquet with ``schema``, each file atomically."""
+    table = to_table(rows, schema)
+    if csv_path is not None:
+        write_atomic(csv_path, table_csv_bytes(table))
+    if parquet_path is not None:
+        write_atomic(parquet_path, table_parquet_bytes(table))
+    return table
+
+
+def read_csv_table(path: str | Path, schema: pa.Schema) -> pa.Table:
+    """Read a CSV this module wrote back with ``schema``'s types."""
+    opts = pacsv.ConvertOptions(column_types=schema, strings_can_be_null=True)
+    out: pa.Table = pacsv.read_csv(str(path), convert_options=opts)
+    return out
+
+
+# --- resume journal --------------------------------------------------------------------------
+
+Key = tuple[str, int]
+
+
+class Manifest:
+    """An append-only JSONL journal of completed frames under the output directory.
+
+    Each line is ``{"source": .., "frame": .., "report": {report row}, "actions": [rows]}``,
+    appended with flush + fsync once the frame's own files are written. Re-opened after a
+    crash (even a SIGKILL mid-line) it reads back every whole line: a torn last line is
+    dropped (and cut off the file before the next append), and a frame journaled twice keeps
+    its last entry. Use as a context manager, or call :meth:`close`.
+    """
+
+    FILENAME = "manifest.jsonl"
+
+    def __init__(self, out_dir: str | Path) -> None:
+        self.path = Path(out_dir) / self.FILENAME
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._entries: dict[Key, dict[str, Any]] = {}
+        self.torn_lines = 0
+        good = self._load()
+        self._fh = self.path.open("ab")
+        if good < self._fh.tell():  # drop a torn tail so the next line starts clean
+            self._fh.truncate(good)
+            self._fh.seek(good)
+        os.chmod(self.path, FILE_MODE)
+
+    def _load(self) -> int:
+        """Read the journal; return the byte offset after the last whole line."""
+        if not self.path.exists():
+            return 0
+        data = self.path.read_bytes()
+        good = 0
+        for line in data.splitlines(keepends=True):
+            if not line.endswith(b"\n"):
+                self.torn_lines += 1
+                break
+            try:
+                entry = json.loads(line)
+                key = (str(entry["source"]), int(entry["frame"]))
+            except (ValueError, KeyError, TypeError) as err:
+                if good + len(line) == len(data):
+                    self.torn_lines += 1
+                    break
+                raise InputError(f"{self.path}: bad journal line at byte {good}: {err}") \
+                    from err
+            self._entries[key] = entry
+            good += len(line)
+        return good
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the journal file."""
+        if not self._fh.closed:
+            self._fh.close()
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._entries
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def done(self) -> set[Key]:
+        """Return the (source, frame) keys already journaled."""
+        return set(self._entries)
+
+    def append(self, report: Row, actions: list[Row] | None = None) -> None:
+        """Journal a completed frame: one line, flushed and fsynced before returning."""
+        key = (str(report["source"]), int(report["frame"]))
+        entry = {"source": key[0], "frame": key[1], "report": _clean_row(report),
+                 "actions": [_clean_row(a) for a in actions or []]}
+        line = json.dumps(entry, allow_nan=False, separators=(",", ":"),
+                          default=_json_default) + "\n"
+        self._fh.write(line.encode("utf-8"))
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._entries[key] = entry
+
+    def report_rows(self) -> list[Row]:
+        """Return the journaled report rows, one per (source, frame), sorted by that key."""
+        return [self._entries[k]["report"] for k in sorted(self._entries)]
+
+    def action_rows(self) -> list[Row]:
+        """Return the journaled action rows, sorted by (source, frame, step)."""
+        return [a for k in sorted(self._entries) for a in self._entries[k]["actions"]]
+
+    def write_tables(self, out_dir: str | Path) -> tuple[pa.Table, pa.Table]:
+        """Write ``report.csv/.parquet`` and ``actions.csv/.parquet`` from the journal."""
+        d = Path(out_dir)
+        report = write_table(self.report_rows(), REPORT_SCHEMA, d / "report.csv",
+                             d / "report.parquet")
+        actions = write_table(self.action_rows(), ACTIONS_SCHEMA, d / "actions.csv",
+                              d / "actions.parquet")
+        return report, actions
+
+
+def _clean_row(row: Mapping[str, Any]) -> Row:
+    return {k: _clean(v) for k, v in row.items()}
+
+
+def _json_default(value: Any) -> Any:
+    """Serialise numpy scalars (a detection result may hand them over)."""
+    if hasattr(value, "item"):
+        return value.item()
+    raise TypeError(f"cannot journal {value!r} ({type(value).__name__})")
