@@ -236,7 +236,6 @@ def _run(opts: RunOptions, out: Path, t0: float) -> RunSummary:
         def collect(results: list[tuple[Row, list[Row]]]) -> bool:
             n_bad = 0
             for row, actions in results:
-                row.pop("name", None)
                 manifest.append(row, actions)
                 n_bad += row["status"] != "ok"
             progress.update(len(results) - n_bad, n_bad)
@@ -254,7 +253,7 @@ def _run(opts: RunOptions, out: Path, t0: float) -> RunSummary:
         progress.close()
         if stop:
             log.warning("stopped at the first failed frame (--fail-fast)")
-        report, _actions = manifest.write_tables(out)
+        report, _n_actions = manifest.write_tables(out)
 
     statuses = report.column("status").to_pylist()
     summary.frames = len(statuses)
@@ -272,8 +271,11 @@ def _run(opts: RunOptions, out: Path, t0: float) -> RunSummary:
 
 def _run_pool(ctx: TaskContext, tasks: list[Task], workers: int,
               collect: Callable[[list[tuple[Row, list[Row]]]], bool]) -> bool:
-    # spawn, not fork: OpenCV's and numba's threads do not survive a fork safely.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
+    # Not a plain fork: OpenCV's and numba's threads do not survive one. A fork server that
+    # has imported the pipeline (no threads started yet) starts workers fast.
+    mp = get_context("forkserver")
+    mp.set_forkserver_preload(["batch.frames"])
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp) as pool:
         pending: set[Future[list[tuple[Row, list[Row]]]]] = {
             pool.submit(run_task, ctx, t) for t in tasks}
         while pending:

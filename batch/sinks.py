@@ -13,7 +13,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
@@ -74,6 +74,7 @@ _MS = [pa.field(n, pa.float64()) for n in ("detect_ms", "encode_ms", "plan_ms", 
 REPORT_SCHEMA = pa.schema([
     pa.field("source", pa.string(), nullable=False),
     pa.field("frame", pa.int64(), nullable=False),
+    pa.field("name", pa.string()),  # the frame's per-frame files: actions/<name>.csv, ...
     pa.field("timestamp_ns", pa.int64()),
     pa.field("status", pa.string(), nullable=False),  # "ok" or a FailureReason value
     pa.field("error", pa.string()),
@@ -224,15 +225,19 @@ class Manifest:
     appended with flush + fsync once the frame's own files are written. Re-opened after a
     crash (even a SIGKILL mid-line) it reads back every whole line: a torn last line is
     dropped (and cut off the file before the next append), and a frame journaled twice keeps
-    its last entry. Use as a context manager, or call :meth:`close`.
+    its last entry. Only each frame's key and the offset of its line are kept in memory; the
+    rows are streamed from the file when the tables are written, so memory does not grow
+    with the number of frames. Use as a context manager, or call :meth:`close`.
     """
 
     FILENAME = "manifest.jsonl"
+    #: Rows per batch when tables are streamed out.
+    BATCH_ROWS = 2048
 
     def __init__(self, out_dir: str | Path) -> None:
         self.path = Path(out_dir) / self.FILENAME
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._entries: dict[Key, dict[str, Any]] = {}
+        self._offsets: dict[Key, int] = {}
         self.torn_lines = 0
         good = self._load()
         self._fh = self.path.open("ab")
@@ -242,26 +247,27 @@ class Manifest:
         os.chmod(self.path, FILE_MODE)
 
     def _load(self) -> int:
-        """Read the journal; return the byte offset after the last whole line."""
+        """Index the journal; return the byte offset after the last whole line."""
         if not self.path.exists():
             return 0
-        data = self.path.read_bytes()
+        size = self.path.stat().st_size
         good = 0
-        for line in data.splitlines(keepends=True):
-            if not line.endswith(b"\n"):
-                self.torn_lines += 1
-                break
-            try:
-                entry = json.loads(line)
-                key = (str(entry["source"]), int(entry["frame"]))
-            except (ValueError, KeyError, TypeError) as err:
-                if good + len(line) == len(data):
+        with self.path.open("rb") as fh:
+            for line in fh:
+                if not line.endswith(b"\n"):
                     self.torn_lines += 1
                     break
-                raise InputError(f"{self.path}: bad journal line at byte {good}: {err}") \
-                    from err
-            self._entries[key] = entry
-            good += len(line)
+                try:
+                    entry = json.loads(line)
+                    key = (str(entry["source"]), int(entry["frame"]))
+                except (ValueError, KeyError, TypeError) as err:
+                    if good + len(line) == size:
+                        self.torn_lines += 1
+                        break
+                    raise InputError(f"{self.path}: bad journal line at byte {good}: {err}") \
+                        from err
+                self._offsets[key] = good
+                good += len(line)
         return good
 
     def __enter__(self) -> Self:
@@ -277,14 +283,14 @@ class Manifest:
             self._fh.close()
 
     def __contains__(self, key: object) -> bool:
-        return key in self._entries
+        return key in self._offsets
 
     def __len__(self) -> int:
-        return len(self._entries)
+        return len(self._offsets)
 
     def done(self) -> set[Key]:
         """Return the (source, frame) keys already journaled."""
-        return set(self._entries)
+        return set(self._offsets)
 
     def append(self, report: Row, actions: list[Row] | None = None) -> None:
         """Journal a completed frame: one line, flushed and fsynced before returning."""
@@ -293,27 +299,76 @@ class Manifest:
                  "actions": [_clean_row(a) for a in actions or []]}
         line = json.dumps(entry, allow_nan=False, separators=(",", ":"),
                           default=_json_default) + "\n"
+        offset = self._fh.tell()
         self._fh.write(line.encode("utf-8"))
         self._fh.flush()
         os.fsync(self._fh.fileno())
-        self._entries[key] = entry
+        self._offsets[key] = offset
+
+    def entries(self) -> Iterator[dict[str, Any]]:
+        """Yield the journaled entries, the last one per (source, frame), sorted by that key."""
+        self._fh.flush()
+        with self.path.open("rb") as fh:
+            for key in sorted(self._offsets):
+                fh.seek(self._offsets[key])
+                entry: dict[str, Any] = json.loads(fh.readline())
+                yield entry
 
     def report_rows(self) -> list[Row]:
         """Return the journaled report rows, one per (source, frame), sorted by that key."""
-        return [self._entries[k]["report"] for k in sorted(self._entries)]
+        return [e["report"] for e in self.entries()]
 
     def action_rows(self) -> list[Row]:
         """Return the journaled action rows, sorted by (source, frame, step)."""
-        return [a for k in sorted(self._entries) for a in self._entries[k]["actions"]]
+        return [a for e in self.entries() for a in e["actions"]]
 
-    def write_tables(self, out_dir: str | Path) -> tuple[pa.Table, pa.Table]:
-        """Write ``report.csv/.parquet`` and ``actions.csv/.parquet`` from the journal."""
+    def write_tables(self, out_dir: str | Path) -> tuple[pa.Table, int]:
+        """Write ``report.csv/.parquet`` and ``actions.csv/.parquet`` from the journal.
+
+        The files are written in batches of ``BATCH_ROWS`` rows, so the actions (which can
+        be many) are never all in memory. Returns the report table and the number of action
+        rows written.
+        """
         d = Path(out_dir)
-        report = write_table(self.report_rows(), REPORT_SCHEMA, d / "report.csv",
-                             d / "report.parquet")
-        actions = write_table(self.action_rows(), ACTIONS_SCHEMA, d / "actions.csv",
-                              d / "actions.parquet")
-        return report, actions
+        reports = _stream_table((e["report"] for e in self.entries()), REPORT_SCHEMA,
+                                d / "report.csv", d / "report.parquet", self.BATCH_ROWS)
+        actions = _stream_table((a for e in self.entries() for a in e["actions"]),
+                                ACTIONS_SCHEMA, d / "actions.csv", d / "actions.parquet",
+                                self.BATCH_ROWS)
+        return pq.read_table(reports), pq.ParquetFile(actions).metadata.num_rows
+
+
+def _stream_table(rows: Iterable[Mapping[str, Any]], schema: pa.Schema, csv_path: Path,
+                  parquet_path: Path, batch_rows: int) -> Path:
+    """Write rows to CSV and Parquet in batches, each file atomically; return the Parquet."""
+    fd_c, tmp_c = tempfile.mkstemp(prefix=f".{csv_path.name}.", dir=csv_path.parent)
+    fd_p, tmp_p = tempfile.mkstemp(prefix=f".{parquet_path.name}.", dir=parquet_path.parent)
+    os.close(fd_c)
+    os.close(fd_p)
+    try:
+        with pacsv.CSVWriter(tmp_c, schema) as cw, pq.ParquetWriter(tmp_p, schema) as pw:
+            batch: list[Mapping[str, Any]] = []
+            for row in rows:
+                batch.append(row)
+                if len(batch) >= batch_rows:
+                    t = to_table(batch, schema)
+                    cw.write_table(t)
+                    pw.write_table(t)
+                    batch.clear()
+            t = to_table(batch, schema)
+            cw.write_table(t)
+            pw.write_table(t)
+        for tmp, final in ((tmp_c, csv_path), (tmp_p, parquet_path)):
+            os.chmod(tmp, FILE_MODE)
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+            os.replace(tmp, final)
+        _fsync_dir(parquet_path.parent)
+    finally:
+        for tmp in (tmp_c, tmp_p):
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+    return parquet_path
 
 
 def _clean_row(row: Mapping[str, Any]) -> Row:

@@ -142,7 +142,8 @@ def _image_dir(cam: Camera, at_mm: FloatArray, dir_mm: FloatArray) -> FloatArray
 
 def render_scene(board: BoardSpec, rng: np.random.Generator, *,
                  size: tuple[int, int] = (1280, 720), difficulty: float | None = None,
-                 tunnels: int | None = None, color: str | None = None) -> Scene:
+                 tunnels: int | None = None, color: str | None = None,
+                 path_mm: FloatArray | None = None) -> Scene:
     """Render one random scene of ``board``.
 
     Args:
@@ -150,6 +151,8 @@ def render_scene(board: BoardSpec, rng: np.random.Generator, *,
         difficulty: 0..1, or None to draw it uniformly.
         tunnels: how many tunnels the cable passes (0-2), or None for random.
         color: the cable colour (a key of ``CABLE_COLOURS``), or None for random.
+        path_mm: (N, 2) float64 the cable centreline in board mm to draw (e.g. a simulator's
+            state), or None for a random cable.
 
     Raises:
         SynthError: for a size under 64 px, a difficulty outside [0, 1], or an unknown
@@ -174,8 +177,11 @@ def render_scene(board: BoardSpec, rng: np.random.Generator, *,
     board_area = shapely.box(0.0, 0.0, board.width_mm, board.height_mm)
     region = shapely.intersection(
         shapely.buffer(board_area, OFF_BOARD_MM, join_style="mitre"), _visible_region(cam))
-    path_mm = random_cable(board, rng, width_mm=width, region=region, tunnels=tunnels,
-                           loop_prob=0.2 + 0.4 * level)
+    if path_mm is None:
+        path_mm = random_cable(board, rng, width_mm=width, region=region, tunnels=tunnels,
+                               loop_prob=0.2 + 0.4 * level)
+    else:
+        path_mm = np.asarray(path_mm, dtype=np.float64)
     path_px = cam.project(path_mm)
 
     # Board texture at about the image's own resolution, so warping does not alias.

@@ -114,10 +114,12 @@ def test_manifest_resumes_skipping_done_frames(tmp_path: Path) -> None:
         assert ("a.bag", 1) in m
         assert ("a.bag", 2) not in m
         m.append(report("a.bag", 2))
-        report_t, actions_t = m.write_tables(tmp_path)
+        report_t, n_actions = m.write_tables(tmp_path)
     assert report_t.column("frame").to_pylist() == [0, 1, 2]
     assert report_t.column("n_actions").to_pylist() == [None, 1, None]
-    assert actions_t.num_rows == 1
+    assert n_actions == 1
+    actions_t = pq.read_table(tmp_path / "actions.parquet")
+    assert actions_t.schema.equals(ACTIONS_SCHEMA)
     assert actions_t.column("frame").to_pylist() == [1]
     assert pq.read_table(tmp_path / "report.parquet").schema.equals(REPORT_SCHEMA)
     assert stat.S_IMODE((tmp_path / "manifest.jsonl").stat().st_mode) == 0o644

@@ -1,0 +1,299 @@
+"""Executable moves from a plan, and an improved planner that predicts each move's outcome.
+
+A :class:`Move` is what a robot executes: one pick, one place, and the points other arms hold.
+:func:`paper_moves` turns the paper's plan into moves in plan order, holding a fixed point
+only when the cable between it and the pick is long enough to reach the place point.
+:func:`choose_move` is the improved ("lookahead") planner: it adds multi-edit candidates
+(drag a free cable end through every pending edit at that end; replace a whole wrong stretch
+between two fixed points with one pick at its middle), predicts each candidate's resulting
+cable geometrically (:func:`predict_path`: follow-the-leader on the polyline, the held points
+and the place point fixed), encodes the prediction and executes the candidate whose predicted
+remaining modified-Levenshtein cost is lowest. Pure: no simulator calls.
+
+>>> path = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
+>>> predict_path(path, Move((30.0, 0.0), (30.0, 10.0), ())).round(1)[-1].tolist()
+[30.0, 10.0]
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from data.board import XY
+from data.types import Encoding, Plan, RegionGraph
+from routing.encode import encode_path
+from routing.levenshtein import align
+
+FloatArray = npt.NDArray[np.float64]
+
+#: A held point is kept only when the cable between it and the pick is at least this share
+#: longer than the straight distance from the held point to the place point.
+REACH_MARGIN = 1.05
+#: Two moves whose points all agree to this many mm are the same move.
+SAME_MOVE_MM = 5.0
+#: Extra predicted cost of a candidate other than the first (the plan's next move).
+DEVIATE = 0.5
+#: Follow-the-leader passes between two fixed points.
+_PASSES = 8
+
+
+@dataclass(frozen=True)
+class Move:
+    """One executable manipulation, board frame, mm.
+
+    Attributes:
+        pick_mm, place_mm: (x, y) mm.
+        holds_mm: (x, y) mm points held still by other arms during the move.
+        label: where the move comes from: ``"paper"`` (a plan action), ``"free"`` (a plan
+            action without holds), ``"end"`` (a free end dragged through the edits at that
+            end), ``"stretch"`` (a wrong stretch between two fixed points moved as one).
+        edit: the plan edit's kind (``"replace"``, ``"remove"``, ``"insert"``) or ``"multi"``.
+    """
+
+    pick_mm: XY
+    place_mm: XY
+    holds_mm: tuple[XY, ...]
+    label: str = "paper"
+    edit: str = "multi"
+
+    def key(self) -> tuple[int, ...]:
+        """Return the move rounded to ``SAME_MOVE_MM``: equal keys are the same move."""
+        pts = [self.pick_mm, self.place_mm, *sorted(self.holds_mm)]
+        return tuple(round(c / SAME_MOVE_MM) for p in pts for c in p)
+
+
+def _cumlen(path: FloatArray) -> FloatArray:
+    out: FloatArray = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+    return out
+
+
+def arc_position(path: FloatArray, xy: XY) -> float:
+    """Return the arc length (mm) along ``path`` ((N, 2) float64 mm) of the point nearest xy."""
+    a, b = path[:-1], path[1:]
+    d = b - a
+    ll = np.maximum((d * d).sum(axis=1), 1e-12)
+    p = np.asarray(xy, dtype=np.float64)
+    t = np.clip(((p - a) * d).sum(axis=1) / ll, 0.0, 1.0)
+    q = a + t[:, None] * d
+    k = int(np.argmin(np.hypot(*(q - p).T)))
+    return float(_cumlen(path)[k] + t[k] * math.sqrt(ll[k]))
+
+
+def reachable_holds(path: FloatArray, pick: XY, place: XY,
+                    holds: Collection[XY | None]) -> tuple[XY, ...]:
+    """Return the holds whose cable to the pick (arc length) can reach the place point."""
+    s_pick = arc_position(path, pick)
+    out = []
+    for h in holds:
+        if h is None:
+            continue
+        arc = abs(arc_position(path, h) - s_pick)
+        if arc >= REACH_MARGIN * math.dist(h, place):
+            out.append(h)
+    return tuple(out)
+
+
+def paper_moves(plan: Plan, current: Encoding) -> list[Move]:
+    """Return the plan's actions as moves, in plan order, each with its reachable holds."""
+    out = []
+    for a in plan.actions:
+        holds = reachable_holds(current.path_mm, a.pick_mm, a.place_mm,
+                                (a.fixed_before_mm, a.fixed_after_mm))
+        out.append(Move(a.pick_mm, a.place_mm, holds, "paper", a.kind.value))
+    return out
+
+
+def next_paper_move(plan: Plan, current: Encoding,
+                    failed: Collection[tuple[int, ...]] = ()) -> Move | None:
+    """Return the paper's move: the plan's first action not already seen to change nothing.
+
+    After every plan action failed, the first one without holds; None when the plan is done.
+    """
+    moves = paper_moves(plan, current)
+    if not moves:
+        return None
+    for m in moves:
+        if m.key() not in failed:
+            return m
+    for m in moves:
+        free = Move(m.pick_mm, m.place_mm, (), "free", m.edit)
+        if free.key() not in failed:
+            return free
+    return moves[0]
+
+
+# --- prediction ----------------------------------------------------------------------------
+
+
+def _follow(pts: FloatArray, seg: FloatArray, start: int, stop: int) -> None:
+    """Pull ``pts[start + step ...]`` towards ``pts[start]`` until ``stop`` (in place).
+
+    A point further than its segment length from its (moved) neighbour is pulled onto the
+    line to it; closer points keep their place (slack stays where it is, friction).
+    """
+    step = 1 if stop > start else -1
+    for k in range(start + step, stop + step, step):
+        prev = k - step
+        length = seg[min(k, prev)]
+        d = pts[k] - pts[prev]
+        dist = math.hypot(d[0], d[1])
+        if dist > length:
+            pts[k] = pts[prev] + d * (length / dist)
+
+
+def predict_path(path: FloatArray, move: Move) -> FloatArray:
+    """Predict the cable after ``move``, ignoring the components.
+
+    The vertex nearest the pick goes to the place point; each side is pulled after it
+    (follow-the-leader) up to the nearest held vertex on that side, or to the free end; a
+    stretch between the pick and a hold is relaxed between the two fixed points.
+
+    Args:
+        path: (N, 2) float64 current centreline, board frame, mm.
+
+    Returns:
+        (N, 2) float64 predicted centreline, mm.
+    """
+    pts = np.array(path, dtype=np.float64)
+    n = len(pts)
+    if n < 2:
+        return pts
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    p = int(np.argmin(np.hypot(*(pts - np.asarray(move.pick_mm)).T)))
+    held = sorted({int(np.argmin(np.hypot(*(pts - np.asarray(h)).T))) for h in move.holds_mm}
+                  - {p})
+    lo = max((h for h in held if h < p), default=None)
+    hi = min((h for h in held if h > p), default=None)
+    pts[p] = move.place_mm
+    for end, hold in ((0, lo), (n - 1, hi)):
+        stop = end if hold is None else hold
+        if stop == p:
+            continue
+        if hold is None:
+            _follow(pts, seg, p, stop)
+            continue
+        fixed = pts[hold].copy()
+        for _ in range(_PASSES):  # FABRIK between the two fixed points
+            _follow(pts, seg, p, hold)
+            pts[hold] = fixed
+            _follow(pts, seg, hold, p)
+            pts[p] = move.place_mm
+    return pts
+
+
+def predicted_cost(graph: RegionGraph, path: FloatArray, move: Move,
+                   goal: Encoding) -> float:
+    """Return the modified-Levenshtein cost from the predicted cable to ``goal``."""
+    enc = encode_path(graph, predict_path(path, move))
+    cost, _, _ = align(enc.sequence, goal.sequence, tunnel_min=graph.n_regions)
+    return float(cost)
+
+
+# --- the improved planner ------------------------------------------------------------------
+
+
+def _goal_path(plan: Plan, goal: Encoding) -> tuple[FloatArray, FloatArray]:
+    """Return the goal path and element spans in the plan's matched orientation."""
+    if not plan.reversed:
+        return goal.path_mm, goal.spans_mm
+    length = float(_cumlen(goal.path_mm)[-1])
+    return goal.path_mm[::-1].copy(), length - goal.spans_mm[::-1, ::-1]
+
+
+def _point(path: FloatArray, s: float) -> XY:
+    cum = _cumlen(path)
+    s = min(max(s, 0.0), float(cum[-1]))
+    return (float(np.interp(s, cum, path[:, 0])), float(np.interp(s, cum, path[:, 1])))
+
+
+def multi_moves(graph: RegionGraph, plan: Plan, current: Encoding,
+                goal: Encoding) -> list[Move]:
+    """Return the multi-edit candidates: end drags and whole-stretch moves."""
+    _, _, ops = align(plan.current, plan.goal, tunnel_min=graph.n_regions,
+                      bidirectional=False) if not plan.reversed else \
+        align(plan.current, plan.goal[::-1], tunnel_min=graph.n_regions, bidirectional=False)
+    matched = [(int(i), int(j)) for op, i, j, _ in ops.tolist() if op == 0]
+    gpath, gspans = _goal_path(plan, goal)
+    cpath, cspans = current.path_mm, current.spans_mm
+    c_len, g_len = float(_cumlen(cpath)[-1]), float(_cumlen(gpath)[-1])
+    out: list[Move] = []
+
+    def mid(spans: FloatArray, k: int) -> float:
+        return 0.5 * float(spans[k, 0] + spans[k, 1])
+
+    def add(pick: XY, place: XY, holds: tuple[XY | None, ...], label: str) -> None:
+        out.append(Move(pick, place, reachable_holds(cpath, pick, place, holds), label))
+        out.append(Move(pick, place, (), label))
+
+    if not matched:
+        add(_point(cpath, 0.0), _point(gpath, 0.0), (), "end")
+        add(_point(cpath, c_len), _point(gpath, g_len), (), "end")
+        add(_point(cpath, 0.5 * c_len), _point(gpath, 0.5 * g_len), (), "stretch")
+        return out
+    (i0, j0), (i1, j1) = matched[0], matched[-1]
+    if i0 > 0 or j0 > 0:  # edits before the first match: drag the head end
+        add(_point(cpath, 0.0), _point(gpath, 0.0), (_point(cpath, mid(cspans, i0)),), "end")
+    if i1 < len(plan.current) - 1 or j1 < len(plan.goal) - 1:
+        add(_point(cpath, c_len), _point(gpath, g_len), (_point(cpath, mid(cspans, i1)),),
+            "end")
+    for (ia, ja), (ib, jb) in zip(matched, matched[1:], strict=False):
+        if ib - ia == 1 and jb - ja == 1:
+            continue
+        s_c = 0.5 * (float(cspans[ia, 1]) + float(cspans[ib, 0]))
+        s_g = 0.5 * (float(gspans[ja, 1]) + float(gspans[jb, 0]))
+        if jb - ja > 1:  # the goal has elements between: aim at their middle
+            s_g = 0.5 * (float(gspans[ja + 1, 0]) + float(gspans[jb - 1, 1]))
+        add(_point(cpath, s_c), _point(gpath, s_g),
+            (_point(cpath, mid(cspans, ia)), _point(cpath, mid(cspans, ib))), "stretch")
+    return out
+
+
+@dataclass(frozen=True)
+class Choice:
+    """The improved planner's pick: the move, its predicted remaining cost, the candidates."""
+
+    move: Move
+    predicted_cost: float
+    candidates: int
+
+
+def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
+                failed: Collection[tuple[int, ...]] = ()) -> Choice | None:
+    """Return the candidate move with the lowest predicted remaining cost (None when done).
+
+    Candidates: the plan's actions (with reachable holds, and without holds) and the
+    multi-edit moves of :func:`multi_moves`; moves already seen to change nothing are
+    skipped. Ties go to the earlier candidate (the plan's order first).
+    """
+    if plan.done:
+        return None
+    cands: list[Move] = []
+    for m in paper_moves(plan, current):
+        cands.append(m)
+        if m.holds_mm:
+            cands.append(Move(m.pick_mm, m.place_mm, (), "free", m.edit))
+    cands += multi_moves(graph, plan, current, goal)
+    seen: set[tuple[int, ...]] = set(failed)
+    best: Choice | None = None
+    n = 0
+    for m in cands:
+        k = m.key()
+        if k in seen:
+            continue
+        seen.add(k)
+        n += 1
+        # The prediction ignores the components: leave the plan's first move only for a
+        # candidate predicted at least one edit better.
+        c = predicted_cost(graph, current.path_mm, m, goal) + (0.0 if n == 1 else DEVIATE)
+        if best is None or c < best.predicted_cost:
+            best = Choice(m, c, 0)
+    if best is None:
+        first = paper_moves(plan, current)[0]
+        return Choice(first, plan.cost, 0)
+    first = best.predicted_cost if best.move == cands[0] else best.predicted_cost - DEVIATE
+    return Choice(best.move, first, n)
