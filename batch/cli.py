@@ -20,6 +20,9 @@ COMMANDS = (
     "batch.cmd_plan",
     "batch.cmd_trace",
     "batch.cmd_synth",
+    "batch.cmd_simulate",
+    "batch.cmd_annotate",
+    "batch.cmd_eval",
 )
 
 EXIT_OK = 0

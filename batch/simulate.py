@@ -73,15 +73,18 @@ class Experiment:
 
 
 def protocol(n: int, seed: int, goals: str, planner: PlannerKind,
-             perception: Perception) -> list[Experiment]:
-    """Return the experiments: with ``both``, 15% curated goals (30 of the paper's 200)."""
+             perception: Perception, *, max_actions: int = 30) -> list[Experiment]:
+    """Return the experiments: with ``both``, 15% curated goals (30 of the paper's 200).
+
+    Equal ``(n, seed, goals)`` give the same cables and goals whatever the planner.
+    """
     n_curated = {"random": 0, "curated": n, "both": round(n * 30 / 200)}[goals]
     n_cur = len(curated_goals())
     out = []
     for k in range(n):
         kind = GoalKind.CURATED if k >= n - n_curated else GoalKind.RANDOM
         out.append(Experiment(k, seed, kind, (k % n_cur) if kind is GoalKind.CURATED else None,
-                              planner, perception))
+                              planner, perception, max_actions))
     return out
 
 

@@ -17,6 +17,7 @@ remaining modified-Levenshtein cost is lowest. Pure: no simulator calls.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Collection
 from dataclasses import dataclass
@@ -241,7 +242,7 @@ def multi_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     if i1 < len(plan.current) - 1 or j1 < len(plan.goal) - 1:
         add(_point(cpath, c_len), _point(gpath, g_len), (_point(cpath, mid(cspans, i1)),),
             "end")
-    for (ia, ja), (ib, jb) in zip(matched, matched[1:], strict=False):
+    for (ia, ja), (ib, jb) in itertools.pairwise(matched):
         if ib - ia == 1 and jb - ja == 1:
             continue
         s_c = 0.5 * (float(cspans[ia, 1]) + float(cspans[ib, 0]))
@@ -280,6 +281,7 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     cands += multi_moves(graph, plan, current, goal)
     seen: set[tuple[int, ...]] = set(failed)
     best: Choice | None = None
+    best_score = math.inf
     n = 0
     for m in cands:
         k = m.key()
@@ -289,11 +291,11 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         n += 1
         # The prediction ignores the components: leave the plan's first move only for a
         # candidate predicted at least one edit better.
-        c = predicted_cost(graph, current.path_mm, m, goal) + (0.0 if n == 1 else DEVIATE)
-        if best is None or c < best.predicted_cost:
-            best = Choice(m, c, 0)
+        raw = predicted_cost(graph, current.path_mm, m, goal)
+        c = raw + (0.0 if n == 1 else DEVIATE)
+        if best is None or c < best_score:
+            best, best_score = Choice(m, raw, 0), c
     if best is None:
         first = paper_moves(plan, current)[0]
         return Choice(first, plan.cost, 0)
-    first = best.predicted_cost if best.move == cands[0] else best.predicted_cost - DEVIATE
-    return Choice(best.move, first, n)
+    return Choice(best.move, best.predicted_cost, n)

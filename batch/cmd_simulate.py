@@ -1,0 +1,240 @@
+"""``batch simulate``: closed-loop experiments on the physics simulator, with their outputs.
+
+Writes to ``--out``: ``experiments.csv`` and ``.parquet`` (one row per experiment and
+planner), ``steps.parquet`` (one row per executed action), ``summary.json`` (per planner:
+success rate, mean and max actions, routing-step p50/p99 ms; with two planners the ratio of
+mean actions), ``actions_hist.png``, ``routing_ms.png`` and, with ``--filmstrips``,
+``filmstrips/<planner>_<experiment>.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import numpy as np
+import pyarrow as pa
+
+from batch.simulate import Perception, PlannerKind, Result, protocol, run_all
+from batch.sinks import table_csv_bytes, table_parquet_bytes, to_table, write_atomic
+from data.board import BoardSpec, load_board, shape_outline
+from data.errors import InputError
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+_F, _I, _S, _B = pa.float64(), pa.int64(), pa.string(), pa.bool_()
+
+#: One row per experiment and planner.
+EXPERIMENT_SCHEMA = pa.schema([
+    pa.field("experiment", _I, nullable=False), pa.field("seed", _I, nullable=False),
+    pa.field("planner", _S, nullable=False), pa.field("goal_kind", _S, nullable=False),
+    pa.field("goal_name", _S), pa.field("perception", _S, nullable=False),
+    pa.field("cable_length_mm", _F), pa.field("actions", _I, nullable=False),
+    pa.field("success", _B, nullable=False), pa.field("error", _S),
+    pa.field("traceback", _S), pa.field("start_sequence", _S),
+    pa.field("goal_sequence", _S), pa.field("final_sequence", _S),
+    pa.field("routing_ms_mean", _F), pa.field("routing_ms_p50", _F),
+    pa.field("routing_ms_max", _F), pa.field("routing_ms_steps", _S),  # "0.1200 0.0950"
+    pa.field("length_error", _F), pa.field("wall_s", _F),
+])
+
+#: One row per executed action.
+STEP_SCHEMA = pa.schema([
+    pa.field("experiment", _I, nullable=False), pa.field("planner", _S, nullable=False),
+    pa.field("step", _I, nullable=False), pa.field("sequence", _S),
+    pa.field("after_sequence", _S), pa.field("changed", _B), pa.field("cost", _F),
+    pa.field("edits", _I), pa.field("label", _S), pa.field("edit", _S),
+    pa.field("pick_x_mm", _F), pa.field("pick_y_mm", _F), pa.field("place_x_mm", _F),
+    pa.field("place_y_mm", _F), pa.field("holds", _I), pa.field("predicted_cost", _F),
+    pa.field("candidates", _I), pa.field("routing_ms", _F), pa.field("sim_ms", _F),
+    pa.field("settled", _B), pa.field("place_error_mm", _F),
+])
+
+
+def register(sub: Any) -> None:
+    """Add the ``simulate`` subcommand."""
+    p = sub.add_parser("simulate", help="closed-loop routing experiments on the simulator",
+                       description="The paper's protocol by default: 200 experiments on "
+                                   "nist-atb3, 170 random and 30 curated goals, 300-500 mm "
+                                   "cables, at most 30 actions each.")
+    p.add_argument("--experiments", type=int, default=200, metavar="N")
+    p.add_argument("--seed", type=int, default=0, metavar="S")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--goals", default="both", choices=("random", "curated", "both"))
+    p.add_argument("--perception", default="state", choices=[k.value for k in Perception])
+    p.add_argument("--planner", default="paper", metavar="NAME[,NAME]",
+                   help="paper, lookahead, or both comma-separated (run on the same "
+                        "experiments, compared side by side)")
+    p.add_argument("--max-actions", type=int, default=30)
+    p.add_argument("--workers", type=int, default=1, metavar="W")
+    p.add_argument("--filmstrips", action="store_true", help="one PNG per experiment")
+    p.set_defaults(func=run)
+
+
+def parse_planners(text: str) -> list[PlannerKind]:
+    """Return the planners named in ``text`` ("paper,lookahead")."""
+    valid = [k.value for k in PlannerKind]
+    out = []
+    for name in (t.strip() for t in text.split(",")):
+        if name not in valid:
+            raise InputError(f"--planner: unknown planner {name!r}; expected one of "
+                             f"{', '.join(map(repr, valid))}")
+        if PlannerKind(name) not in out:
+            out.append(PlannerKind(name))
+    return out
+
+
+def summarize(results: list[Result], planners: list[PlannerKind]) -> dict[str, Any]:
+    """Return the summary: per planner the success rate, actions and routing-step times."""
+    out: dict[str, Any] = {"planners": {}}
+    for pk in planners:
+        rows = [r.row for r in results if r.row["planner"] == pk.value]
+        acts = np.array([r["actions"] for r in rows], dtype=np.float64)
+        ok = [r for r in rows if r["success"]]
+        ms = np.array([float(v) for r in rows for v in (r.get("routing_ms_steps") or "").split()])
+        out["planners"][pk.value] = {
+            "experiments": len(rows), "successes": len(ok),
+            "success_rate": len(ok) / len(rows) if rows else None,
+            "errors": sum(1 for r in rows if r.get("error")),
+            "mean_actions": float(acts.mean()) if len(acts) else None,
+            "max_actions": int(acts.max()) if len(acts) else None,
+            "mean_actions_successful": float(np.mean([r["actions"] for r in ok])) if ok else None,
+            "routing_steps": len(ms),
+            "routing_ms_p50": float(np.percentile(ms, 50)) if len(ms) else None,
+            "routing_ms_p99": float(np.percentile(ms, 99)) if len(ms) else None,
+            "routing_ms_max": float(ms.max()) if len(ms) else None,
+        }
+    p = out["planners"]
+    if "paper" in p and "lookahead" in p and p["paper"]["mean_actions"]:
+        out["lookahead_over_paper_mean_actions"] = \
+            p["lookahead"]["mean_actions"] / p["paper"]["mean_actions"]
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the experiments, write the outputs, print the summary; return 0."""
+    if args.experiments < 1:
+        raise InputError(f"--experiments: expected at least 1, got {args.experiments!r}")
+    if args.workers < 1:
+        raise InputError(f"--workers: expected at least 1, got {args.workers!r}")
+    if args.max_actions < 1:
+        raise InputError(f"--max-actions: expected at least 1, got {args.max_actions!r}")
+    planners = parse_planners(args.planner)
+    out = Path(args.out)
+    exps = [e for pk in planners for e in protocol(
+        args.experiments, args.seed, args.goals, pk, Perception(args.perception),
+        max_actions=args.max_actions)]
+
+    def progress(r: Result, done: int, total: int) -> None:
+        row = r.row
+        state = "ok" if row["success"] else ("error" if row.get("error") else "failed")
+        print(f"[{done}/{total}] {row['planner']} #{row['experiment']} {row['goal_kind']}: "
+              f"{state}, {row['actions']} actions, {row.get('wall_s', 0.0):.1f} s",
+              file=sys.stderr, flush=True)
+
+    results = run_all(exps, args.workers, keep_frames=args.filmstrips, progress=progress)
+    exp_table = to_table([r.row for r in results], EXPERIMENT_SCHEMA)
+    write_atomic(out / "experiments.csv", table_csv_bytes(exp_table))
+    write_atomic(out / "experiments.parquet", table_parquet_bytes(exp_table))
+    step_table = to_table([s for r in results for s in r.steps], STEP_SCHEMA)
+    write_atomic(out / "steps.parquet", table_parquet_bytes(step_table))
+    summary = {"experiments": args.experiments, "seed": args.seed, "goals": args.goals,
+               "perception": args.perception, "max_actions": args.max_actions,
+               **summarize(results, planners)}
+    write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    write_atomic(out / "actions_hist.png", plot_actions(results, planners))
+    write_atomic(out / "routing_ms.png", plot_routing(results, planners))
+    if args.filmstrips:
+        for r in results:
+            if r.frames and r.goal_mm is not None:
+                name = f"{r.row['planner']}_{r.row['experiment']:04d}.png"
+                write_atomic(out / "filmstrips" / name, plot_filmstrip(r))
+    _print_summary(summary, planners)
+    return 0
+
+
+def _print_summary(summary: dict[str, Any], planners: list[PlannerKind]) -> None:
+    keys = ("experiments", "success_rate", "mean_actions", "max_actions", "routing_ms_p50",
+            "routing_ms_p99", "errors")
+    print(f"{'':<16}" + "".join(f"{pk.value:>12}" for pk in planners))
+    for k in keys:
+        vals = [summary["planners"][pk.value][k] for pk in planners]
+        print(f"{k:<16}" + "".join(
+            f"{v:>12.3f}" if isinstance(v, float) else f"{v!s:>12}" for v in vals))
+    if "lookahead_over_paper_mean_actions" in summary:
+        print(f"lookahead/paper mean actions: {summary['lookahead_over_paper_mean_actions']:.3f}")
+
+
+# --- plots -----------------------------------------------------------------------------------
+
+
+def _png(fig: Any) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def plot_actions(results: list[Result], planners: list[PlannerKind]) -> bytes:
+    """Return a PNG histogram of actions per experiment, one series per planner."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    top = max([r.row["actions"] for r in results] + [1])
+    bins = [k - 0.5 for k in range(top + 2)]
+    for pk in planners:
+        vals = [r.row["actions"] for r in results if r.row["planner"] == pk.value]
+        ax.hist(vals, bins=bins, alpha=0.6, label=pk.value)
+    ax.set_xlabel("actions per experiment")
+    ax.set_ylabel("experiments")
+    ax.legend()
+    return _png(fig)
+
+
+def plot_routing(results: list[Result], planners: list[PlannerKind]) -> bytes:
+    """Return a PNG histogram of routing-step times (ms), one series per planner."""
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for pk in planners:
+        ms = [float(v) for r in results if r.row["planner"] == pk.value
+              for v in (r.row.get("routing_ms_steps") or "").split()]
+        if ms:
+            ax.hist(ms, bins=40, alpha=0.6, label=pk.value)
+    ax.set_xlabel("routing step, ms (plan + choice)")
+    ax.set_ylabel("steps")
+    ax.legend()
+    return _png(fig)
+
+
+def plot_filmstrip(result: Result, board: BoardSpec | None = None) -> bytes:
+    """Return a PNG with one panel per step: the cable (blue), the goal (green, dashed), the
+    move (red arrow, held points as black squares)."""
+    frames = result.frames
+    board = board if board is not None else load_board("nist-atb3")
+    cols = min(len(frames), 6)
+    rows = (len(frames) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.6 * rows), squeeze=False)
+    goal = result.goal_mm if result.goal_mm is not None else np.zeros((0, 2))
+    for k, ax in enumerate(axes.flat):
+        ax.set_axis_off()
+        if k >= len(frames):
+            continue
+        path, move = frames[k]
+        for c in board.components:
+            outline = np.asarray(shape_outline(c.shape))
+            ax.fill(outline[:, 0], outline[:, 1], color="0.75")
+        ax.plot(goal[:, 0], goal[:, 1], "g--", lw=1)
+        ax.plot(path[:, 0], path[:, 1], "b-", lw=1.5)
+        if move is not None:
+            (px, py), (qx, qy) = move.pick_mm, move.place_mm
+            ax.annotate("", (qx, qy), (px, py), arrowprops={"arrowstyle": "->", "color": "r"})
+            for hx, hy in move.holds_mm:
+                ax.plot(hx, hy, "ks", ms=4)
+        ax.set_title(f"{k}: {move.label if move else 'final'}", fontsize=8)
+        ax.set_xlim(-60, board.width_mm + 60)
+        ax.set_ylim(-60, board.height_mm + 60)
+        ax.set_aspect("equal")
+    return _png(fig)

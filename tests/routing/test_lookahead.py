@@ -1,0 +1,96 @@
+"""The improved planner: moves from plans, geometric prediction, the lookahead choice."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from data.board import board_from_dict
+from data.types import RegionGraph
+from routing.encode import encode_path
+from routing.graph import build_graph
+from routing.lookahead import (
+    Move,
+    arc_position,
+    choose_move,
+    next_paper_move,
+    paper_moves,
+    predict_path,
+    reachable_holds,
+)
+from routing.planner import plan
+
+
+def _graph() -> RegionGraph:
+    peg = {"id": "P", "kind": "peg", "shape": {"circle": {"center": [100, 100], "radius": 8}}}
+    return build_graph(board_from_dict({"name": "t", "width_mm": 200, "height_mm": 200,
+                                        "components": [peg]}))
+
+
+def _line(y: float, x0: float = 20.0, x1: float = 180.0, n: int = 33) -> np.ndarray:
+    return np.stack([np.linspace(x0, x1, n), np.full(n, y)], axis=1)
+
+
+def test_predict_keeps_segment_lengths_and_holds() -> None:
+    path = _line(60.0)
+    path[1::2, 1] += 10.0  # a zigzag: enough slack between the holds to reach the place
+    move = Move((100.0, 60.0), (100.0, 140.0), ((40.0, 60.0), (160.0, 60.0)))
+    assert reachable_holds(path, move.pick_mm, move.place_mm, move.holds_mm) == move.holds_mm
+    out = predict_path(path, move)
+    seg0 = np.hypot(*np.diff(path, axis=0).T)
+    seg1 = np.hypot(*np.diff(out, axis=0).T)
+    assert (seg1 <= seg0 + 1e-6).all()  # inextensible (up to the FABRIK tolerance)
+    assert np.allclose(out[16], (100.0, 140.0))
+    assert np.allclose(out[4], path[4])
+    assert np.allclose(out[28], path[28])
+    assert np.allclose(out[:4], path[:4])  # beyond the holds nothing moves
+
+
+def test_predict_drags_a_free_end() -> None:
+    path = _line(60.0)
+    out = predict_path(path, Move((180.0, 60.0), (180.0, 160.0), ()))
+    assert np.allclose(out[-1], (180.0, 160.0))
+    seg = np.hypot(*np.diff(out, axis=0).T)
+    assert seg.max() <= 5.0 + 1e-6
+
+
+def test_arc_position_and_reach() -> None:
+    path = _line(60.0)
+    assert math.isclose(arc_position(path, (50.0, 70.0)), 30.0, abs_tol=1e-9)
+    # 20 mm of cable between hold and pick cannot reach a place 100 mm from the hold.
+    assert reachable_holds(path, (60.0, 60.0), (40.0, 160.0), [(40.0, 60.0)]) == ()
+    assert reachable_holds(path, (140.0, 60.0), (40.0, 100.0), [(40.0, 60.0), None]) == \
+        ((40.0, 60.0),)
+
+
+def test_paper_moves_follow_the_plan_and_skip_failed() -> None:
+    g = _graph()
+    cur, goal = encode_path(g, _line(60.0)), encode_path(g, _line(140.0))
+    p = plan(g, cur, goal)
+    moves = paper_moves(p, cur)
+    assert len(moves) == len(p.actions) > 0
+    assert moves[0].pick_mm == p.actions[0].pick_mm
+    first = next_paper_move(p, cur)
+    assert first == moves[0]
+    second = next_paper_move(p, cur, {moves[0].key()})
+    assert second is not None
+    assert second.key() != moves[0].key()
+
+
+def test_lookahead_picks_a_move_predicted_to_reach_the_goal() -> None:
+    g = _graph()
+    cur, goal = encode_path(g, _line(60.0)), encode_path(g, _line(140.0))
+    assert cur.sequence != goal.sequence
+    choice = choose_move(g, plan(g, cur, goal), cur, goal)
+    assert choice is not None
+    assert choice.candidates >= 1
+    predicted = encode_path(g, predict_path(cur.path_mm, choice.move))
+    assert choice.predicted_cost == plan(g, predicted, goal).cost
+    assert choice.predicted_cost < plan(g, cur, goal).cost
+
+
+def test_lookahead_is_done_when_matched() -> None:
+    g = _graph()
+    cur = encode_path(g, _line(60.0))
+    assert choose_move(g, plan(g, cur, cur), cur, cur) is None
