@@ -138,9 +138,27 @@ def clean_mask(mask: BoolArray, *, min_area_px: int) -> tuple[BoolArray, npt.NDA
     Returns:
         The cleaned (H, W) bool mask and its (H, W) float32 distance transform, px.
     """
+    clean, dt, _ = _clean(mask, min_area_px=min_area_px, skeleton=False)
+    return clean, dt
+
+
+def clean_and_skeletonise(mask: BoolArray, *, min_area_px: int) -> tuple[
+        BoolArray, npt.NDArray[np.float32], BoolArray]:
+    """Clean a mask as ``clean_mask`` does and skeletonise it, in one pass over its components.
+
+    Returns:
+        The cleaned (H, W) bool mask, its (H, W) float32 distance transform (px) and its
+        (H, W) bool one-pixel-wide skeleton.
+    """
+    return _clean(mask, min_area_px=min_area_px, skeleton=True)
+
+
+def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool) -> tuple[
+        BoolArray, npt.NDArray[np.float32], BoolArray]:
     m = np.ascontiguousarray(mask, dtype=np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
     out = np.zeros(mask.shape, np.bool_)
+    skel = np.zeros(mask.shape, np.bool_)
     h, w = mask.shape
     for k in range(1, n):
         x, y, bw, bh, area = (int(v) for v in stats[k])
@@ -163,8 +181,12 @@ def clean_mask(mask: BoolArray, *, min_area_px: int) -> tuple[BoolArray, npt.NDA
             thin = cv2.dilate(dt, ker) < 2.5 * sigma
             comp = (blurred >= 0.5) | (comp & thin)
         out[r0:r1, c0:c1] |= comp
+        if skeleton:
+            skel[r0:r1, c0:c1] |= skeletonize(comp)  # type: ignore[no-untyped-call]
     dt_full = np.asarray(cv2.distanceTransform(out.astype(np.uint8), cv2.DIST_L2, 3), np.float32)
-    return out, dt_full
+    if skeleton:
+        skel &= out
+    return out, dt_full, skel
 
 
 def skeletonise(mask: BoolArray) -> BoolArray:
@@ -433,10 +455,15 @@ def _merge_junctions(g: SkeletonGraph, merge_factor: float, default_hw: float) -
                   for i, _ in g.incident(n) if i != eid]
         hw = max(others) if others else default_hw
         length = e.length
-        odd = deg[e.u] % 2 == 1 or deg[e.v] % 2 == 1
+        # Two 3-way junctions are the split halves of one X; a junction that is already a
+        # whole crossing (4-way) next to a 3-way one is usually a separate crossing, unless
+        # it is very close (three cables crossing near one point).
+        both_odd = deg[e.u] == 3 and deg[e.v] == 3
+        one_odd = deg[e.u] % 2 == 1 or deg[e.v] % 2 == 1
         thick = edge_halfwidth(g, e) > 1.2 * float(np.median(others)) if others else False
         limit = merge_factor * 2.0 * hw * (2.0 if thick else 1.0)
-        if length < 2.0 * hw or (odd and length < limit):
+        if (length < 2.0 * hw or (both_odd and length < limit)
+                or (one_odd and length < 2.0 * 2.0 * hw)):
             cands.append((length, eid))
     if not cands:
         return False

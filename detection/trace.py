@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
@@ -20,18 +21,20 @@ from detection.skeleton import (
     JUNCTION,
     SkeletonGraph,
     build_graph,
-    clean_mask,
+    clean_and_skeletonise,
     edge_halfwidth,
     local_halfwidth,
     oriented,
     simplify,
-    skeletonise,
 )
 
 FloatArray = npt.NDArray[np.float64]
 
 #: The cost (rad^2) of leaving a junction arm unpaired.
 _UNPAIRED = 1.2
+
+#: The weight of the squared log width ratio of two arms in their pairing cost.
+_WIDTH_WEIGHT = 4.0
 
 #: An edge end: (edge id, side), side 0 at ``Edge.u``, 1 at ``Edge.v``.
 Arm = tuple[int, int]
@@ -53,6 +56,9 @@ class TraceParams:
         min_area_px: mask components smaller than this are noise.
         min_length_px: paths shorter than this are dropped.
         step_px: spacing of the output points, px.
+        border_pad_px: the mask is extended this far beyond the image border (edge pixels
+            repeated) so that a cable leaving the image is traced to the border, not to a fork
+            half a width inside it.
     """
 
     max_gap_px: float = 40.0
@@ -64,6 +70,7 @@ class TraceParams:
     min_area_px: int = 20
     min_length_px: float = 10.0
     step_px: float = 1.0
+    border_pad_px: int = 40
 
 
 @dataclass
@@ -104,17 +111,23 @@ def trace_mask(
     p = params or TraceParams(max_gap_px=max_gap_px, max_gap_angle_deg=max_gap_angle_deg,
                               spur_factor=spur_factor, merge_factor=merge_factor,
                               min_length_px=min_length_px)
-    clean, dt = clean_mask(m != 0, min_area_px=p.min_area_px)
-    skel = skeletonise(clean)
+    h, w = m.shape
+    pad = max(0, p.border_pad_px)
+    padded = cv2.copyMakeBorder((m != 0).astype(np.uint8), pad, pad, pad, pad,
+                                cv2.BORDER_REPLICATE)
+    clean, dt, skel = clean_and_skeletonise(padded > 0, min_area_px=p.min_area_px)
     g = build_graph(skel, dt)
     simplify(g, spur_factor=p.spur_factor, merge_factor=p.merge_factor)
     pieces = _assemble(g, p)
     pieces = _bridge(pieces, g, p)
     out = []
     for pc in pieces:
-        cl = _centreline(pc, g, p)
-        if cl is not None and cl.length_px >= p.min_length_px:
-            out.append(cl)
+        if not pc.closed:
+            pc.rc = _extend_to_tips(pc.rc, clean, g)
+        for run in _inside_runs(pc, pad, h, w):
+            cl = _centreline(run, g, p, pad)
+            if cl is not None and cl.length_px >= p.min_length_px:
+                out.append(cl)
     out.sort(key=lambda c: -c.length_px)
     return out
 
@@ -240,11 +253,12 @@ def _pair_junction(
               if arms[i][0] == arms[j][0]}
     if k > 10:  # too many to enumerate: greedy by cost
         return _greedy_pairs(arms, geoms, forbid), 0.5
+    widths = [edge_halfwidth(g, g.edges[a[0]]) for a in arms]
     cost = np.full((k, k), np.inf)
     for i, j in itertools.combinations(range(k), 2):
         gi, gj = geoms[arms[i]], geoms[arms[j]]
         c = _turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir)
-        cost[i, j] = cost[j, i] = c
+        cost[i, j] = cost[j, i] = c + _width_cost(widths[i], widths[j])
     options = _matchings(k, forbid)
     if not options:
         return [], 1.0
@@ -256,6 +270,17 @@ def _pair_junction(
     margin = totals[1][0] - totals[0][0] if len(totals) > 1 else np.pi
     conf = 0.5 + 0.5 * float(np.clip(margin / 1.0, 0.0, 1.0))
     return [(arms[i], arms[j]) for i, j in best], conf
+
+
+def _width_cost(hw_a: float, hw_b: float) -> float:
+    """Return the cost (rad^2) of joining arms of half widths ``hw_a`` and ``hw_b`` (px).
+
+    A cable's width is nearly constant, so arms of different widths are unlikely to be one
+    cable: a 30 % difference costs as much as a 30 degree turn.
+    """
+    if hw_a <= 0 or hw_b <= 0:
+        return 0.0
+    return _WIDTH_WEIGHT * float(np.log(hw_a / hw_b)) ** 2
 
 
 def _greedy_pairs(arms: list[Arm], geoms: dict[Arm, _ArmGeom],
@@ -385,6 +410,11 @@ def _gap_cost(pa: FloatArray, da: FloatArray, pb: FloatArray, db: FloatArray, sl
     ``slack`` (px, the two half widths) is forgiven in the gap and in the sideways offsets:
     an occluder's edge cuts a cable obliquely, which moves the skeleton end across the cable.
     ``trimmed`` (px) was cut from the two ends and does not count in the gap either.
+
+    A straight bridge turns at most ``max_turn`` at either end. A curved one (the cable bends
+    under the occluder) may turn up to twice that in all when it is a smooth arc: both ends
+    turn the same way, by about half the total each, on a radius of at least one cable width
+    (``slack``); it costs its bending, plus the asymmetry of the two turns.
     """
     chord = pb - pa
     dist = float(np.hypot(*chord))
@@ -392,18 +422,27 @@ def _gap_cost(pa: FloatArray, da: FloatArray, pb: FloatArray, db: FloatArray, sl
     if gap > max_gap:
         return None
     turn = _angle(da, -db)
-    if turn > max_turn:
+    if turn > 2.0 * max_turn:
         return None
-    cost = turn**2
+    offs, sides = [], []
     for d, sign in ((da, 1.0), (db, -1.0)):
         ahead = sign * float(np.dot(d, chord))
-        side = abs(float(d[0] * chord[1] - d[1] * chord[0]))
+        cross = sign * float(d[0] * chord[1] - d[1] * chord[0])
         if ahead < -slack:
             return None
-        off = float(np.arctan2(max(0.0, side - slack), max(ahead, 1.0)))
-        if off > max_turn:
+        off = float(np.arctan2(max(0.0, abs(cross) - slack), max(ahead, 1.0)))
+        offs.append(off)
+        sides.append(np.sign(cross) if abs(cross) > slack else 0.0)
+    if turn <= max_turn and max(offs) <= max_turn:
+        cost = turn**2 + offs[0] ** 2 + offs[1] ** 2
+    else:
+        # A curved gap: a circular arc of total turn ``turn`` meets its chord at turn / 2.
+        radius = dist / max(2.0 * np.sin(turn / 2.0), 1e-6)
+        same_way = sides[0] * sides[1] <= 0  # with ``sign`` above, an arc gives opposite signs
+        asym = abs(offs[0] - offs[1])
+        if not same_way or radius < slack or asym > 0.5 * max_turn or max(offs) > max_turn:
             return None
-        cost += off**2
+        cost = 0.5 * turn**2 + asym**2
     return cost + 0.5 * (gap / max_gap) ** 2
 
 
@@ -492,6 +531,59 @@ def _bridge(pieces: list[_Piece], g: SkeletonGraph, p: TraceParams) -> list[_Pie
     return out
 
 
+# --- ends ------------------------------------------------------------------------------------
+
+
+def _extend_to_tips(rc: FloatArray, clean: npt.NDArray[np.bool_], g: SkeletonGraph) -> FloatArray:
+    """Extend both ends of an open (K, 2) rc path straight on to the edge of the mask.
+
+    A skeleton stops about half a width short of a cable's tip (the centre of a round cap,
+    less for a square cut); the path goes on along its end direction while it is on the mask,
+    at most 1.5 half widths plus 2 px.
+    """
+    if len(rc) < 3:
+        return rc
+    hh, ww = clean.shape
+    parts = [rc]
+    for at_start in (True, False):
+        pts = rc if at_start else rc[::-1]
+        hw = float(g.halfwidth_along(pts[:1])[0]) or 1.0
+        hw = max(hw, float(np.median(g.halfwidth_along(pts[: max(3, int(4 * hw))]))))
+        s = _arclen(pts)
+        seg = pts[s <= max(6.0, 3.0 * hw)]
+        if len(seg) < 2:
+            continue
+        d = -_fit_direction(seg)
+        steps = np.arange(1.0, 1.5 * hw + 2.0)
+        cand = pts[0] + steps[:, None] * d
+        r = np.rint(cand[:, 0]).astype(np.int64)
+        c = np.rint(cand[:, 1]).astype(np.int64)
+        ok = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
+        ok[ok] = clean[r[ok], c[ok]]
+        n = int(np.argmin(ok)) if not ok.all() else len(ok)
+        ext = cand[:n]
+        if at_start:
+            parts.insert(0, ext[::-1])
+        else:
+            parts.append(ext)
+    return np.concatenate(parts)
+
+
+def _inside_runs(pc: _Piece, pad: int, h: int, w: int) -> list[_Piece]:
+    """Split a path in padded rc into its runs inside the (h, w) image (a cable may leave it)."""
+    r = pc.rc[:, 0] - pad
+    c = pc.rc[:, 1] - pad
+    inside = (r >= -0.5) & (r <= h - 0.5) & (c >= -0.5) & (c <= w - 0.5)
+    if inside.all():
+        return [pc]
+    idx = np.flatnonzero(inside)
+    if len(idx) == 0:
+        return []
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    runs = np.split(idx, breaks + 1)
+    return [_Piece(rc=pc.rc[run], factors=pc.factors) for run in runs if len(run) >= 2]
+
+
 # --- output ----------------------------------------------------------------------------------
 
 
@@ -519,8 +611,8 @@ def _resample(rc: FloatArray, step: float) -> FloatArray:
     return np.stack([np.interp(t, s, rc[:, 0]), np.interp(t, s, rc[:, 1])], axis=1)
 
 
-def _centreline(pc: _Piece, g: SkeletonGraph, p: TraceParams) -> Centreline | None:
-    """Smooth, resample and score a path; convert rc to xy."""
+def _centreline(pc: _Piece, g: SkeletonGraph, p: TraceParams, pad: int) -> Centreline | None:
+    """Smooth, resample and score a path; convert padded rc to image xy."""
     raw = _resample(pc.rc, 1.0)
     if len(raw) < 2:
         return None
@@ -528,7 +620,7 @@ def _centreline(pc: _Piece, g: SkeletonGraph, p: TraceParams) -> Centreline | No
     inside = hw_samples[hw_samples > 0]
     hw = float(np.median(inside)) if len(inside) else 1.0
     sm = _resample(_smooth(raw, float(np.clip(0.8 * hw, 1.5, 6.0))), p.step_px)
-    xy = np.ascontiguousarray(sm[:, ::-1], dtype=np.float64)
+    xy = np.ascontiguousarray(sm[:, ::-1] - pad, dtype=np.float64)
     length = float(_arclen(sm)[-1])
     conf = float(np.prod(pc.factors)) if pc.factors else 1.0
     # Width consistency: a steady width reads as one cable; blobs and drop-outs do not.

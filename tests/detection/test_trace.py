@@ -191,7 +191,10 @@ def test_short_stub_is_pruned(width: int) -> None:
              max(2, width // 3))
     paths = trace_mask(m)
     assert len(paths) == 1
-    assert float(dist_to(c, paths[0].points_px).max()) < max(2.5, width / 4)
+    # Away from the tips (the path is extended to the mask's end, past the round cap's centre).
+    pts = paths[0].points_px
+    body = pts[(pts[:, 0] > c[0, 0] + 1) & (pts[:, 0] < c[-1, 0] - 1)]
+    assert float(dist_to(c, body).max()) < max(2.5, width / 4)
 
 
 def test_long_branch_is_kept() -> None:
@@ -268,3 +271,51 @@ def test_empty_and_bad_masks() -> None:
     assert trace_mask(np.zeros((100, 120), np.uint8)) == []
     with pytest.raises(ValueError, match=r"\(H, W\)"):
         trace_mask(np.zeros((10, 10, 3), np.uint8))
+
+
+@pytest.mark.parametrize("width", [8, 20, 36])
+def test_cable_leaving_the_image_is_traced_to_the_border(width: int) -> None:
+    a = line(-80, 300, 400, 100, bow=30)  # enters through the left border
+    b = line(300, 200, 700, 420, bow=-20)  # leaves through the right border
+    paths = trace_mask(render([a, b], width))
+    inside = [c[(c[:, 0] >= 0) & (c[:, 0] <= 639)] for c in (a, b)]
+    assert_one_each(paths, inside, max(3.0, width / 2))
+    xs = sorted(float(x) for p in paths for x in (p.points_px[0, 0], p.points_px[-1, 0]))
+    assert xs[0] < 1.0  # to the left border, not half a width (or a fork) inside it
+    assert xs[-1] > 638.0
+
+
+@pytest.mark.parametrize("width", [10, 24])
+def test_path_reaches_a_square_cut_tip(width: int) -> None:
+    m = np.zeros((480, 640), np.uint8)
+    cv2.line(m, (100, 240), (560, 240), 255, width)
+    m[:, :120] = 0  # square cut at x = 120
+    m[:, 541:] = 0  # and at x = 540
+    (p,) = trace_mask(m)
+    ends = sorted([p.points_px[0, 0], p.points_px[-1, 0]])
+    assert ends[0] == pytest.approx(120, abs=2.0)
+    assert ends[1] == pytest.approx(540, abs=2.0)
+
+
+@pytest.mark.parametrize("turn_deg", [45, 65])  # plus about 15 degrees under the discs
+def test_gap_on_a_bend_is_bridged(turn_deg: float) -> None:
+    # An arc of radius 130 px; a component hides the part where it turns by ``turn_deg``.
+    th = np.linspace(-np.pi * 0.45, np.pi * 0.45, 2000)
+    c = np.stack([320 + 130 * np.sin(th), 380 - 130 * np.cos(th)], axis=1)
+    m = render([c], 9)
+    half = np.deg2rad(turn_deg) / 2
+    hidden = np.abs(th) < half
+    for pt in c[hidden][::3]:
+        cv2.circle(m, (int(pt[0]), int(pt[1])), 8, 0, -1)
+    paths = trace_mask(m, max_gap_px=220.0)
+    assert len(paths) == 1
+    assert covers(paths[0], c, 5.0)
+    assert paths[0].confidence < 1.0
+
+
+def test_bent_ends_of_two_cables_are_not_bridged() -> None:
+    # Two cables ending near each other turning in an S: not one cable bending under a gap.
+    a = line(60, 200, 300, 200)
+    b = line(330, 260, 580, 420)
+    paths = trace_mask(render([a, b], 8))
+    assert_one_each(paths, [a, b], 4.0)
