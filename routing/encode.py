@@ -2,11 +2,13 @@
 
 The path is walked through the board's subdivision: every path segment is tested against
 every subdivision edge at once (numpy), the crossings are sorted along the path, and each
-crossing tells the face the path enters (a region, the outside, or a component). Crossings
-that fall on a corner of the subdivision are resolved by locating a point just after them;
-consecutive vertices that are not neighbours in G_s (a corner crossing, a jump across a
-component) are joined by a deterministic shortest path. Passing through a tunnel component,
-in near one entrance and out near the other, gives its two entrance vertices.
+crossing tells the face the path enters (a region, the outside, or a tunnel). Only tunnels
+are holes of the subdivision; every other component is a point vertex (its centre), so a
+path over a component's footprint crosses regions like any other. Crossings that fall on a
+corner of the subdivision (a component point, say) are resolved by locating a point just
+after them; consecutive vertices that are not neighbours in G_s (a corner crossing, a jump
+across a tunnel) are joined by a deterministic shortest path. Passing through a tunnel, in
+near one entrance and out near the other, gives its two entrance vertices.
 
 >>> from data.board import board_from_dict
 >>> from routing.graph import build_graph
@@ -39,7 +41,7 @@ import shapely
 
 from data.errors import InputError, SequenceError
 from data.types import OUTSIDE, Encoding, RegionGraph, Sequence
-from routing.decompose import decompose, hole_index
+from routing.decompose import decompose, hole_face, hole_index
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -85,7 +87,7 @@ def _tables(graph: RegionGraph) -> _Tables:
     normal = np.stack([-d[:, 1], d[:, 0]])
     offset = d[:, 1] * a[:, 0] - d[:, 0] * a[:, 1]
     faces = list(dec.polygons) + list(dec.holes)
-    labels = list(range(dec.n_regions)) + [-2 - k for k in range(len(dec.holes))]
+    labels = list(range(dec.n_regions)) + [hole_face(k) for k in dec.hole_components]
     starts, dirs, first = [], [], []
     total = 0
     for poly in faces:
@@ -128,7 +130,8 @@ def _faces_at(tb: _Tables, xy: FloatArray) -> list[int]:
 def locate(graph: RegionGraph, xy: tuple[float, float]) -> int:
     """Return the region containing point ``xy`` (mm); -1 off the board.
 
-    A point inside a component gets the nearest region.
+    A point inside a tunnel's outline gets the nearest region; one inside another
+    component's footprint gets the region containing it, as any point.
     """
     tb = _tables(graph)
     face = _faces_at(tb, np.array([xy], dtype=np.float64))[0]
@@ -282,7 +285,7 @@ def _near_entrance(graph: RegionGraph, comp_id: str, xy: tuple[float, float] | N
 
 
 def _resolve_holes(graph: RegionGraph, elems: list[_Elem]) -> list[_Elem]:
-    """Replace tunnel passages by their two entrance vertices; drop other components."""
+    """Replace tunnel passages by their two entrance vertices; drop the others (sideways)."""
     board = graph.board
     first_vertex = {t.component_id: t.id - t.entrance for t in graph.tunnels}
     out: list[_Elem] = []
@@ -366,7 +369,7 @@ def encode_path(graph: RegionGraph, path_mm: FloatArray, *, reduce_slack: bool =
     while len(elems) > 1 and elems[-1].s1 <= elems[-1].s0 and \
             not graph.is_tunnel(elems[-1].vertex):
         elems.pop()
-    if not elems:  # the whole path lies inside one component
+    if not elems:  # the whole path lies inside one tunnel
         elems = [_Elem(locate(graph, (float(p[0, 0]), float(p[0, 1]))), 0.0, float(cum[-1]))]
     elems = _fill(graph, elems)
     if reduce_slack:

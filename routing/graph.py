@@ -40,7 +40,7 @@ def _inside_convex(poly: FloatArray, xy: FloatArray) -> FloatArray:
 
 
 def locate_in(dec: Decomposition, xy: XY) -> int:
-    """Return the region containing ``xy`` (mm): -1 off the board, nearest region in a hole."""
+    """Return the region containing ``xy`` (mm): -1 off the board, nearest in a tunnel."""
     x, y = xy
     if not (0.0 <= x <= dec.board.width_mm and 0.0 <= y <= dec.board.height_mm):
         return OUTSIDE
@@ -48,7 +48,7 @@ def locate_in(dec: Decomposition, xy: XY) -> int:
     for rid, poly in enumerate(dec.polygons):
         if float(_inside_convex(poly, p)[0]) >= 0.0:
             return rid
-    # In a component (or a rounding gap between regions): the nearest region.
+    # In a tunnel (or a rounding gap between regions): the nearest region.
     dists = shapely.distance(shapely.polygons(list(dec.polygons)), shapely.Point(x, y))
     return int(np.argmin(dists))
 

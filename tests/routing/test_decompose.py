@@ -9,7 +9,16 @@ import numpy as np
 import pytest
 import shapely
 
-from data.board import BoardSpec, board_from_dict, load_board
+from data.board import (
+    BoardSpec,
+    Circle,
+    Component,
+    ComponentKind,
+    Rect,
+    Tunnel,
+    board_from_dict,
+    load_board,
+)
 from data.types import OUTSIDE
 from routing.decompose import Decomposition, decompose, hole_face
 
@@ -41,9 +50,10 @@ IDS = ["nist-atb3", "pegs", "touching-border"]
 
 
 def _free_space(board: BoardSpec) -> shapely.Geometry:
+    """The board minus the tunnel outlines (other components are point vertices)."""
     box = shapely.box(0, 0, board.width_mm, board.height_mm)
     return box.difference(shapely.union_all([shapely.Polygon(c.outline())
-                                             for c in board.components]))
+                                             for c in board.tunnels]))
 
 
 @pytest.mark.parametrize("board", BOARDS, ids=IDS)
@@ -74,18 +84,70 @@ def test_regions_partition_the_free_space(board: BoardSpec) -> None:
 
 
 @pytest.mark.parametrize("board", BOARDS, ids=IDS)
-def test_components_are_corners_not_inside(board: BoardSpec) -> None:
+def test_tunnels_are_holes_with_their_corners(board: BoardSpec) -> None:
     dec = decompose(board)
     polys = [shapely.Polygon(p) for p in dec.polygons]
     corners = {(round(x, 6), round(y, 6)) for p in dec.polygons for x, y in p.tolist()}
-    for comp in board.components:
+    assert [board.components[k].id for k in dec.hole_components] == [c.id for c in board.tunnels]
+    for comp, hole_xy in zip(board.tunnels, dec.holes, strict=True):
         hole = shapely.Polygon(comp.outline())
+        assert np.allclose(hole_xy, comp.outline())
         assert all(hole.intersection(p).area < AREA_TOL for p in polys), comp.id
-        assert not any(p.contains(shapely.Point(comp.shape.center)) for p in polys), comp.id
         outline = {(round(x, 6), round(y, 6)) for x, y in comp.outline().tolist()}
         # Every outline vertex inside the board is a corner of some region.
         inner = {v for v in outline if 0 < v[0] < board.width_mm and 0 < v[1] < board.height_mm}
         assert inner <= corners, comp.id
+
+
+@pytest.mark.parametrize("board", BOARDS, ids=IDS)
+def test_components_are_point_vertices_of_three_regions(board: BoardSpec) -> None:
+    dec = decompose(board)
+    others = [k for k, c in enumerate(board.components) if c.tunnel is None]
+    assert sorted(dec.point_components) == others
+    keys = [(round(y, 6), round(x, 6)) for x, y in dec.points.tolist()]
+    assert keys == sorted(keys)
+    for (x, y), k in zip(dec.points.tolist(), dec.point_components, strict=True):
+        assert (x, y) == board.components[k].shape.center
+        pt = shapely.Point(x, y)
+        at = [rid for rid, p in enumerate(dec.polygons)
+              if np.hypot(*(p - (x, y)).T).min() < 1e-9]
+        # Strictly convex at the point in each region, so at least three regions meet there
+        # and the sides of the component are told apart.
+        assert len(at) >= 3, (board.components[k].id, at)
+        for rid, poly in enumerate(dec.polygons):
+            assert not shapely.Polygon(poly).contains(pt), (board.components[k].id, rid)
+        for rid in at:
+            poly = dec.polygons[rid]
+            i = int(np.argmin(np.hypot(*(poly - (x, y)).T)))
+            a, b, c = poly[i - 1], poly[i], poly[(i + 1) % len(poly)]
+            (ux, uy), (vx, vy) = b - a, c - b
+            assert ux * vy - uy * vx > 0, (board.components[k].id, rid)
+
+
+def test_a_component_in_a_tunnel_or_on_another_centre_is_no_new_point() -> None:
+    # Overlaps that board_from_dict rejects, built directly: the decomposition still works.
+    bridge = Component("B1", ComponentKind.BRIDGE, Rect((50.0, 50.0), (30.0, 10.0)),
+                       Tunnel(((35.0, 50.0), (65.0, 50.0))))
+    comps = (bridge,
+             Component("P1", ComponentKind.PEG, Circle((52.0, 50.0), 2.0)),
+             Component("P2", ComponentKind.PEG, Circle((20.0, 80.0), 3.0)),
+             Component("P3", ComponentKind.PEG, Circle((20.0, 80.0), 4.0)),
+             Component("P4", ComponentKind.PEG, Circle((35.0, 55.0), 1.0)))  # on B1's corner
+    dec = decompose(BoardSpec("overlaps", 100.0, 100.0, comps))
+    assert [comps[k].id for k in dec.point_components] == ["P2"]
+    assert dec.points.tolist() == [[20.0, 80.0]]
+
+
+def test_a_board_without_tunnels_or_components() -> None:
+    empty = board_from_dict({"name": "empty", "width_mm": 100, "height_mm": 50,
+                             "components": []})
+    dec = decompose(empty)
+    assert dec.n_regions == 1
+    assert dec.holes == ()
+    assert dec.points.shape == (0, 2)
+    one = board_from_dict({"name": "one", "width_mm": 100, "height_mm": 50, "components": [
+        {"id": "P", "kind": "peg", "shape": {"circle": {"center": [50, 25], "radius": 5}}}]})
+    assert decompose(one).n_regions >= 3
 
 
 def _signature(dec: Decomposition) -> list[list[list[float]]]:
@@ -111,9 +173,12 @@ def test_region_count_is_small_on_the_builtin_board() -> None:
     board = load_board("nist-atb3")
     dec = decompose(board)
     triangles = len(shapely.get_parts(shapely.constrained_delaunay_triangles(_free_space(board))))
+    triangles += 2 * len(decompose(board).points)  # each inserted point adds two triangles
     # Hertel-Mehlhorn stays within 4x the optimum; here it merges well over half the triangles.
+    # Each of the 19 component points needs three regions around it; the paper's example
+    # sequence on this board suggests 25-30 vertices.
     assert dec.n_regions < triangles / 2
-    assert dec.n_regions <= 52
+    assert dec.n_regions <= 30
 
 
 @pytest.mark.parametrize("board", BOARDS, ids=IDS)

@@ -78,8 +78,8 @@ def _check_encoding(graph: RegionGraph, enc: Encoding) -> None:
     assert (np.diff(spans[:, 0]) >= -1e-9).all()
     assert spans.min() >= 0.0
     assert spans.max() <= total + 1e-9
-    # the spans reach the path's ends unless an end lies inside a component
-    holes = shapely.union_all([shapely.Polygon(c.outline()) for c in graph.board.components])
+    # the spans reach the path's ends unless an end lies inside a tunnel
+    holes = shapely.union_all([shapely.Polygon(c.outline()) for c in graph.board.tunnels])
     if not holes.contains(shapely.Point(enc.path_mm[0])):
         assert spans[0, 0] == pytest.approx(0.0, abs=1e-9)
     if not holes.contains(shapely.Point(enc.path_mm[-1])):
@@ -100,8 +100,9 @@ def test_straight_path_across_the_board() -> None:
 
 
 def test_either_side_of_a_peg_gives_different_sequences() -> None:
-    below = encode_path(SMALL, _path((0.0, 40.0), (50.0, 38.0), (100.0, 40.0), step=2.0))
-    above = encode_path(SMALL, _path((0.0, 40.0), (50.0, 62.0), (100.0, 40.0), step=2.0))
+    # (100, 40) would lie on the edge between the two peg points: end just above it
+    below = encode_path(SMALL, _path((0.0, 40.0), (50.0, 38.0), (100.0, 44.0), step=2.0))
+    above = encode_path(SMALL, _path((0.0, 40.0), (50.0, 62.0), (100.0, 44.0), step=2.0))
     _check_encoding(SMALL, below)
     _check_encoding(SMALL, above)
     assert below.sequence != above.sequence
@@ -173,9 +174,9 @@ def test_back_and_forth_is_slack_and_spans_merge() -> None:
     assert tight.spans_mm[0].tolist() == pytest.approx([0.0, 2 * float(np.linalg.norm(b - a))])
 
 
-def test_matches_dense_sampling_on_paths_that_miss_the_components() -> None:
+def test_matches_dense_sampling_on_paths_that_miss_the_tunnels() -> None:
     rng = np.random.default_rng(7)
-    outlines = shapely.union_all([shapely.Polygon(c.outline()) for c in NIST.board.components])
+    outlines = shapely.union_all([shapely.Polygon(c.outline()) for c in NIST.board.tunnels])
     checked = 0
     while checked < 40:
         pts = rng.uniform(-20, 400, size=(3, 2))
@@ -199,12 +200,31 @@ def test_paths_through_corners_and_along_edges() -> None:
             _check_encoding(NIST, encode_path(NIST, path, reduce_slack=False))
 
 
-def test_single_point_and_path_inside_a_component() -> None:
+def test_single_point_and_path_inside_a_tunnel() -> None:
     enc = encode_path(SMALL, np.array([[10.0, 90.0]]))
     assert enc.sequence == (locate(SMALL, (10.0, 90.0)),)
-    inside = encode_path(SMALL, np.array([[49.0, 50.0], [51.0, 50.0]]))
+    inside = encode_path(SMALL, np.array([[105.0, 70.0], [108.0, 70.0]]))  # in the clip C1
     assert len(inside.sequence) == 1
     assert inside.sequence[0] >= 0
+
+
+def test_path_over_a_peg_footprint_crosses_regions() -> None:
+    # Detection noise: a path over the peg's outline but beside its centre point is a path
+    # like any other (no jump, no fill-in), on the side of the point it passes.
+    for y in (47.0, 53.0):
+        path = _path((40.0, y), (60.0, y), step=1.0)
+        enc = encode_path(SMALL, path, reduce_slack=False)
+        _check_encoding(SMALL, enc)
+        assert enc.sequence == _oracle(SMALL, path)
+    below = encode_path(SMALL, _path((40.0, 47.0), (60.0, 47.0), step=1.0)).sequence
+    above = encode_path(SMALL, _path((40.0, 53.0), (60.0, 53.0), step=1.0)).sequence
+    assert below != above
+    # Exactly through the point: the regions in between are filled by a shortest path.
+    through = encode_path(SMALL, np.array([[49.0, 50.0], [51.0, 50.0]]), reduce_slack=False)
+    _check_encoding(SMALL, through)
+    assert through.sequence[0] == locate(SMALL, (49.0, 50.0))
+    assert through.sequence[-1] == locate(SMALL, (51.0, 50.0))
+    assert through.sequence[0] != through.sequence[-1]
 
 
 def test_locate() -> None:
@@ -212,9 +232,16 @@ def test_locate() -> None:
     assert locate(SMALL, (50.0, 101.0)) == OUTSIDE
     rid = locate(SMALL, (10.0, 10.0))
     assert shapely.Polygon(SMALL.regions[rid].polygon).covers(shapely.Point(10, 10))
-    # inside the peg: a region next to it
+    # inside the peg's footprint: the region containing the point; on the peg's centre, a
+    # region with the centre as a corner
+    rid = locate(SMALL, (52.0, 51.0))
+    assert shapely.Polygon(SMALL.regions[rid].polygon).covers(shapely.Point(52, 51))
     rid = locate(SMALL, (50.0, 50.0))
-    assert shapely.Polygon(SMALL.regions[rid].polygon).distance(shapely.Point(50, 50)) < 6.0
+    assert shapely.Polygon(SMALL.regions[rid].polygon).buffer(1e-9).covers(shapely.Point(50, 50))
+    # inside a tunnel (the clip C1): a region next to it
+    rid = locate(SMALL, (110.0, 70.0))
+    gap = shapely.Polygon(SMALL.regions[rid].polygon).distance(shapely.Point(110, 70))
+    assert gap <= 4.0 + 1e-9
 
 
 @pytest.mark.parametrize(

@@ -22,10 +22,12 @@ from routing.lookahead import (
 from routing.planner import plan
 
 
-def _graph() -> RegionGraph:
-    peg = {"id": "P", "kind": "peg", "shape": {"circle": {"center": [100, 100], "radius": 8}}}
+def _graph(*centres_y: float) -> RegionGraph:
+    pegs = [{"id": f"P{k}", "kind": "peg",
+             "shape": {"circle": {"center": [100, y], "radius": 8}}}
+            for k, y in enumerate(centres_y or (100.0,))]
     return build_graph(board_from_dict({"name": "t", "width_mm": 200, "height_mm": 200,
-                                        "components": [peg]}))
+                                        "components": pegs}))
 
 
 def _line(y: float, x0: float = 20.0, x1: float = 180.0, n: int = 33) -> np.ndarray:
@@ -65,7 +67,7 @@ def test_arc_position_and_reach() -> None:
 
 
 def test_paper_moves_follow_the_plan_and_skip_failed() -> None:
-    g = _graph()
+    g = _graph(40.0, 100.0, 160.0)  # moving the line across the middle peg takes two edits
     cur, goal = encode_path(g, _line(60.0)), encode_path(g, _line(140.0))
     p = plan(g, cur, goal)
     moves = paper_moves(p, cur)
