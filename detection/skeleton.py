@@ -473,15 +473,19 @@ def _merge_junctions(g: SkeletonGraph, merge_factor: float, default_hw: float) -
 
 
 def simplify(g: SkeletonGraph, *, spur_factor: float, merge_factor: float,
-             loop_factor: float = 3.0) -> None:
-    """Prune spurs and hole bubbles, join chains through 2-way nodes, merge split crossings."""
+             loop_factor: float = 3.0, merge: bool = True) -> None:
+    """Prune spurs and hole bubbles, join chains through 2-way nodes, merge split crossings.
+
+    With ``merge`` False, junctions are not contracted (the crossing regions of
+    ``detection.crossings`` group them instead).
+    """
     hws = [edge_halfwidth(g, e) for e in g.edges.values()]
     default_hw = float(np.median(hws)) if hws else 1.0
     for _ in range(200):
         changed = _prune_spurs(g, spur_factor, default_hw)
         changed |= _remove_bubbles(g, loop_factor, default_hw)
         changed |= _dissolve(g)
-        if not changed:
+        if not changed and merge:
             changed = _merge_junctions(g, merge_factor, default_hw)
         if not changed:
             break

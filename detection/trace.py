@@ -17,27 +17,20 @@ import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
 
 from data.types import Centreline
+from detection.crossings import Arm, Lane, resolve
+from detection.crossings import angle as _angle
+from detection.crossings import arclen as _arclen
+from detection.crossings import fit_direction as _fit_direction
 from detection.skeleton import (
-    JUNCTION,
     SkeletonGraph,
     build_graph,
     clean_and_skeletonise,
     edge_halfwidth,
-    local_halfwidth,
     oriented,
     simplify,
 )
 
 FloatArray = npt.NDArray[np.float64]
-
-#: The cost (rad^2) of leaving a junction arm unpaired.
-_UNPAIRED = 1.2
-
-#: The weight of the squared log width ratio of two arms in their pairing cost.
-_WIDTH_WEIGHT = 4.0
-
-#: An edge end: (edge id, side), side 0 at ``Edge.u``, 1 at ``Edge.v``.
-Arm = tuple[int, int]
 
 
 @dataclass(frozen=True)
@@ -117,7 +110,7 @@ def trace_mask(
                                 cv2.BORDER_REPLICATE)
     clean, dt, skel = clean_and_skeletonise(padded > 0, min_area_px=p.min_area_px)
     g = build_graph(skel, dt)
-    simplify(g, spur_factor=p.spur_factor, merge_factor=p.merge_factor)
+    simplify(g, spur_factor=p.spur_factor, merge_factor=p.merge_factor, merge=False)
     pieces = _assemble(g, p)
     pieces = _bridge(pieces, g, p)
     out = []
@@ -133,33 +126,6 @@ def trace_mask(
 
 
 # --- geometry helpers ------------------------------------------------------------------------
-
-
-def _arclen(rc: FloatArray) -> FloatArray:
-    if len(rc) < 2:
-        return np.zeros(len(rc))
-    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rc, axis=0).T))])
-
-
-def _unit(v: FloatArray) -> FloatArray:
-    n = float(np.hypot(v[0], v[1]))
-    return v / n if n > 1e-9 else np.zeros(2)
-
-
-def _fit_direction(pts: FloatArray) -> FloatArray:
-    """Return the unit direction of (K, 2) points ordered away from an end, pointing away."""
-    if len(pts) < 2:
-        return np.zeros(2)
-    c = pts - pts.mean(axis=0)
-    _, _, vt = np.linalg.svd(c, full_matrices=False)
-    d = vt[0]
-    if float(np.dot(pts[-1] - pts[0], d)) < 0:
-        d = -d
-    return np.asarray(d, np.float64)
-
-
-def _angle(a: FloatArray, b: FloatArray) -> float:
-    return float(np.arccos(np.clip(float(np.dot(_unit(a), _unit(b))), -1.0, 1.0)))
 
 
 def _hermite(p0: FloatArray, d0: FloatArray, p1: FloatArray, d1: FloatArray) -> FloatArray:
@@ -180,147 +146,19 @@ def _hermite(p0: FloatArray, d0: FloatArray, p1: FloatArray, d1: FloatArray) -> 
     return out
 
 
-def _turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray) -> float:
-    """Bending of going from a0 heading h0 to a1 arriving with heading h1: sum of squared turns.
-
-    Squared turning angles (rad^2) approximate the bending energy of the smooth joining curve.
-    """
-    chord = a1 - a0
-    if float(np.hypot(*chord)) < 1.0:
-        return _angle(h0, h1) ** 2
-    return _angle(h0, chord) ** 2 + _angle(chord, h1) ** 2
-
-
-# --- junctions -------------------------------------------------------------------------------
-
-
-@dataclass
-class _ArmGeom:
-    anchor: FloatArray  # (2,) rc, where the kept chain ends near the junction
-    out_dir: FloatArray  # (2,) unit, pointing away from the junction along the branch
-    trim_px: float  # arc length cut from the chain at this end
-
-
-def _arm_geometry(g: SkeletonGraph, arm: Arm, hw: float, p: TraceParams) -> _ArmGeom:
-    e = g.edges[arm[0]]
-    pts = oriented(e, arm[1])
-    s = _arclen(pts)
-    total = float(s[-1])
-    both_junction = g.nodes[e.u].kind == JUNCTION and g.nodes[e.v].kind == JUNCTION
-    cap = total / 3.0 if both_junction else total / 2.0
-    trim = min(p.trim_factor * 2.0 * hw + 0.5 * g.nodes[e.end_node(arm[1])].halfwidth, cap)
-    fit_end = min(trim + max(6.0, p.fit_factor * 2.0 * hw), total - (trim if both_junction else 0))
-    sel = (s >= trim) & (s <= max(fit_end, trim + 2.0))
-    seg = pts[sel]
-    if len(seg) < 2:
-        seg = pts
-    i = int(np.searchsorted(s, trim))
-    i = min(i, len(pts) - 1)
-    return _ArmGeom(anchor=pts[i], out_dir=_fit_direction(seg), trim_px=float(s[i]))
-
-
-def _matchings(k: int, forbid: set[frozenset[int]]) -> list[list[tuple[int, int]]]:
-    """Return every matching (any number of arms left unpaired) of arms 0..k-1."""
-    out: list[list[tuple[int, int]]] = []
-
-    def rec(free: list[int], cur: list[tuple[int, int]]) -> None:
-        if len(free) < 2:
-            out.append(list(cur))
-            return
-        first, rest = free[0], free[1:]
-        rec(rest, cur)
-        for j in rest:
-            if frozenset((first, j)) in forbid:
-                continue
-            cur.append((first, j))
-            rec([x for x in rest if x != j], cur)
-            cur.pop()
-
-    rec(list(range(k)), [])
-    return out
-
-
-def _pair_junction(
-    g: SkeletonGraph, n: int, p: TraceParams, geoms: dict[Arm, _ArmGeom], default_hw: float
-) -> tuple[list[tuple[Arm, Arm]], float]:
-    """Pair the arms at junction ``n`` by least total bending; return pairs and a confidence."""
-    arms = g.incident(n)
-    hw = local_halfwidth(g, n, default_hw)
-    for a in arms:
-        geoms[a] = _arm_geometry(g, a, hw, p)
-    k = len(arms)
-    forbid = {frozenset((i, j)) for i, j in itertools.combinations(range(k), 2)
-              if arms[i][0] == arms[j][0]}
-    if k > 10:  # too many to enumerate: greedy by cost
-        return _greedy_pairs(arms, geoms, forbid), 0.5
-    widths = [edge_halfwidth(g, g.edges[a[0]]) for a in arms]
-    cost = np.full((k, k), np.inf)
-    for i, j in itertools.combinations(range(k), 2):
-        gi, gj = geoms[arms[i]], geoms[arms[j]]
-        c = _turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir)
-        cost[i, j] = cost[j, i] = c + _width_cost(widths[i], widths[j])
-    options = _matchings(k, forbid)
-    if not options:
-        return [], 1.0
-    # An arm left unpaired ends a cable there; it costs as much as a pair turning about 63
-    # degrees at both ends, so that no cable is made to turn back into another.
-    totals = sorted((sum(cost[i, j] for i, j in mt) + _UNPAIRED * (k - 2 * len(mt)), idx)
-                    for idx, mt in enumerate(options))
-    best = options[totals[0][1]]
-    margin = totals[1][0] - totals[0][0] if len(totals) > 1 else np.pi
-    conf = 0.5 + 0.5 * float(np.clip(margin / 1.0, 0.0, 1.0))
-    return [(arms[i], arms[j]) for i, j in best], conf
-
-
-def _width_cost(hw_a: float, hw_b: float) -> float:
-    """Return the cost (rad^2) of joining arms of half widths ``hw_a`` and ``hw_b`` (px).
-
-    A cable's width is nearly constant, so arms of different widths are unlikely to be one
-    cable: a 30 % difference costs as much as a 30 degree turn.
-    """
-    if hw_a <= 0 or hw_b <= 0:
-        return 0.0
-    return _WIDTH_WEIGHT * float(np.log(hw_a / hw_b)) ** 2
-
-
-def _greedy_pairs(arms: list[Arm], geoms: dict[Arm, _ArmGeom],
-                  forbid: set[frozenset[int]]) -> list[tuple[Arm, Arm]]:
-    cands = []
-    for i, j in itertools.combinations(range(len(arms)), 2):
-        if frozenset((i, j)) in forbid:
-            continue
-        gi, gj = geoms[arms[i]], geoms[arms[j]]
-        cands.append((_turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir), i, j))
-    cands.sort()
-    used: set[int] = set()
-    out = []
-    for _, i, j in cands:
-        if i not in used and j not in used:
-            used |= {i, j}
-            out.append((arms[i], arms[j]))
-    return out
-
-
 # --- path assembly ---------------------------------------------------------------------------
 
 
 def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
-    """Follow edges through the junction pairings into paths (closed loops opened once)."""
+    """Resolve the crossing regions, then follow edges through their pairings into paths."""
     hws = [edge_halfwidth(g, e) for e in g.edges.values()]
     default_hw = float(np.median(hws)) if hws else 1.0
-    geoms: dict[Arm, _ArmGeom] = {}
-    link: dict[Arm, Arm] = {}
-    conf_at: dict[Arm, float] = {}
-    for n, node in g.nodes.items():
-        if node.kind != JUNCTION or len(g.incident(n)) < 3:
-            continue
-        pairs, conf = _pair_junction(g, n, p, geoms, default_hw)
-        for a, b in pairs:
-            link[a], link[b] = b, a
-            conf_at[a] = conf_at[b] = conf
+    res = resolve(g, trim_factor=p.trim_factor, fit_factor=p.fit_factor,
+                  merge_factor=p.merge_factor, default_hw=default_hw)
+    geoms, link, conf_at = res.geoms, res.link, res.conf
 
     def kept(arm_in: Arm) -> FloatArray:
-        """Points of the edge entered at ``arm_in``, trimmed at junction ends."""
+        """Points of the edge entered at ``arm_in``, cut where it leaves crossing regions."""
         eid, side = arm_in
         pts = oriented(g.edges[eid], side)
         s = _arclen(pts)
@@ -330,46 +168,47 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
         sel = (s >= t0 - 1e-9) & (s <= t1 + 1e-9)
         return pts[sel] if sel.any() else pts[[len(pts) // 2]]
 
-    visited: set[int] = set()
+    used: dict[int, int] = {}  # edge id -> how many cables have been walked along it
     pieces: list[_Piece] = []
 
-    def walk(start: Arm) -> _Piece:
+    def full(eid: int) -> bool:
+        return used.get(eid, 0) >= res.lanes.get(eid, 1)
+
+    def walk(start: Lane) -> _Piece:
         parts: list[FloatArray] = []
         factors: list[float] = []
-        arm = start
+        lane = start
         closed = False
         while True:
-            eid, side = arm
-            visited.add(eid)
-            parts.append(kept(arm))
-            out_arm = (eid, 1 - side)
-            nxt = link.get(out_arm)
+            eid, side, copy = lane
+            used[eid] = used.get(eid, 0) + 1
+            parts.append(kept((eid, side)))
+            out_lane = (eid, 1 - side, copy)
+            nxt = link.get(out_lane)
             if nxt is None:
                 break
-            if nxt[0] in visited:
+            if nxt == start or full(nxt[0]):
                 closed = nxt == start
                 break
-            ga, gb = geoms[out_arm], geoms[nxt]
+            ga, gb = geoms[out_lane[:2]], geoms[nxt[:2]]
             parts.append(_hermite(ga.anchor, -ga.out_dir, gb.anchor, gb.out_dir))
-            factors.append(conf_at[out_arm])
-            arm = nxt
+            factors.append(conf_at[out_lane])
+            lane = nxt
         rc = np.concatenate([q for q in parts if len(q)]) if parts else np.zeros((0, 2))
         return _Piece(rc=rc, factors=factors, closed=closed)
 
-    # Open paths start at free edge ends: END nodes and unpaired junction arms.
+    # Open paths start at free edge ends: END nodes and unpaired arms.
     for eid in sorted(g.edges):
         for side in (0, 1):
-            if eid in visited:
-                continue
-            arm = (eid, side)
-            n = g.edges[eid].end_node(side)
-            if g.nodes[n].kind == JUNCTION and arm in link:
-                continue
-            pieces.append(walk(arm))
+            for copy in range(res.lanes.get(eid, 1)):
+                lane = (eid, side, copy)
+                if full(eid) or lane in link:
+                    continue
+                pieces.append(walk(lane))
     # What is left are closed loops.
     for eid in sorted(g.edges):
-        if eid not in visited:
-            pc = walk((eid, 0))
+        while not full(eid):
+            pc = walk((eid, 0, used.get(eid, 0)))
             pc.closed = True
             pc.factors.append(0.7)
             pieces.append(pc)

@@ -319,3 +319,70 @@ def test_bent_ends_of_two_cables_are_not_bridged() -> None:
     b = line(330, 260, 580, 420)
     paths = trace_mask(render([a, b], 8))
     assert_one_each(paths, [a, b], 4.0)
+
+
+# --- crossing regions (detection/crossings.py) -----------------------------------------------
+
+
+@pytest.mark.parametrize(("angle_deg", "width"), [(20, 18), (25, 24), (30, 28)])
+def test_thick_shallow_x_crossing(angle_deg: float, width: int) -> None:
+    # Thinning splits a thick X at 20-30 degrees into two 3-way junctions several widths
+    # apart; the crossing region holds both and pairs the four arms at once.
+    t = np.deg2rad(angle_deg / 2)
+    a = line(320 - 300 * np.cos(t), 240 - 300 * np.sin(t), 320 + 300 * np.cos(t),
+             240 + 300 * np.sin(t))
+    b = line(320 - 300 * np.cos(t), 240 + 300 * np.sin(t), 320 + 300 * np.cos(t),
+             240 - 300 * np.sin(t))
+    paths = trace_mask(render([a, b], width))
+    assert_one_each(paths, [a, b], width / 2)
+
+
+@pytest.mark.parametrize("width", [14, 22])
+def test_three_thick_cables_through_one_blob(width: int) -> None:
+    a = line(60, 240, 580, 240)
+    b = line(320 - 260 * np.cos(np.pi / 3), 240 - 260 * np.sin(np.pi / 3),
+             320 + 260 * np.cos(np.pi / 3), 240 + 260 * np.sin(np.pi / 3))
+    c = line(320 + 260 * np.cos(np.pi / 3), 240 - 260 * np.sin(np.pi / 3),
+             320 - 260 * np.cos(np.pi / 3), 240 + 260 * np.sin(np.pi / 3))
+    m = render([a, b, c], width)
+    cv2.circle(m, (320, 240), int(0.8 * width), 255, -1)  # a filled blob at the crossing
+    paths = trace_mask(m)
+    assert_one_each(paths, [a, b, c], width / 2)
+
+
+@pytest.mark.parametrize("width", [6, 10])
+def test_loop_crossed_by_another_cable(width: int) -> None:
+    c = loop()
+    # A straight cable through the loop's ring, away from the self-crossing.
+    top = float(c[:, 1].min())
+    d = line(60, top + 60, 580, top + 70)
+    paths = trace_mask(render([c, d], width))
+    assert_one_each(paths, [c, d], max(3.0, width / 2))
+    (p,) = [q for q in paths if covers(q, c, max(3.0, width / 2))]
+    near = np.hypot(*(p.points_px - self_crossing(c)).T) < 6
+    runs = np.count_nonzero(np.diff(near.astype(np.int8)) == 1) + int(near[0])
+    assert runs == 2  # the loop's cable passes its own crossing twice
+
+
+@pytest.mark.parametrize("width", [6, 10])
+def test_small_loop_beside_a_crossing_stays_on_its_cable(width: int) -> None:
+    # A tight loop whose ends meet in one blob: both loop arms must be paired onward.
+    th = 2 * np.pi * T
+    c = np.stack([80 + 480 * T + 6 * width * np.sin(th),
+                  300 - 3 * width * (1 - np.cos(th))], axis=1)
+    paths = trace_mask(render([c], width))
+    assert len(paths) == 1
+    assert covers(paths[0], c, max(3.0, width / 2))
+
+
+@pytest.mark.parametrize("width", [8, 12, 16])
+def test_tight_trochoid_loop_is_one_path(width: int) -> None:
+    # The tightest loop the bench draws: radius 2.5 widths over 1.2 radii of the cable; the
+    # crossing splits into two junctions with the loop as a second edge between them.
+    r = 2.5 * width
+    s = T * 500
+    th = 2 * np.pi * np.clip((s - 200) / (1.2 * r), 0, 1)
+    c = np.stack([70 + s + np.sin(th) * 1.3 * r, 300 - (1 - np.cos(th)) * r], axis=1)
+    paths = trace_mask(render([c], width))
+    assert len(paths) == 1
+    assert covers(paths[0], c, max(3.0, width / 2))

@@ -1,0 +1,401 @@
+"""Resolve cable crossings per blob: cut the skeleton in each crossing region, pair all its arms.
+
+After mBEST (Choi et al., 2023). A thick crossing shows up in the skeleton as a cluster of
+junctions joined by short edges (an X at a shallow angle is split into two 3-way junctions,
+three cables over one blob give several, a hole from an occluder gives a small ring). Each
+cluster is one *crossing region*: the union of discs around its junctions, of radius the
+distance transform there (the blob's half size) plus ``trim_factor`` cable widths. The skeleton
+inside a region is thrown away; every edge that leaves it is an *arm*, anchored where it leaves
+the region, with its direction fitted outside the region. All arms of a region are paired at
+once, by the least total bending energy (the squared turns from each arm's heading onto the
+chord between the anchors and off it into the other arm) plus a width term; an arm may stay
+unpaired (a cable ends in the blob, or a T). The two ends of one edge (a loop of cable through
+its own crossing) are never paired with each other when the region has other arms, so the
+loop's cable passes the crossing twice. Coordinates are ``rc`` (row, col) pixels, float64.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from detection.skeleton import JUNCTION, SkeletonGraph, edge_halfwidth, oriented
+
+FloatArray = npt.NDArray[np.float64]
+
+#: An edge end: (edge id, side), side 0 at ``Edge.u``, 1 at ``Edge.v``.
+Arm = tuple[int, int]
+
+#: One cable's way along an edge end: (edge id, side, lane); lane 0 only, except on an edge
+#: two cables share (lane 0 is then the cable on the left looking from ``u`` to ``v``).
+Lane = tuple[int, int, int]
+
+#: The cost (rad^2) of leaving an arm unpaired.
+UNPAIRED_COST = 1.2
+
+#: The cost (rad^2) of leaving unpaired an arm whose edge returns to the same region (a loop).
+LOOP_UNPAIRED_COST = 4.0
+
+#: The weight of the squared log width ratio of two arms in their pairing cost.
+WIDTH_WEIGHT = 4.0
+
+#: Regions with more arms than this are paired greedily instead of exactly.
+MAX_EXACT_ARMS = 10
+
+
+@dataclass
+class ArmGeom:
+    """Where an arm leaves its crossing region.
+
+    Attributes:
+        anchor: (2,) float64 rc, px: the first kept skeleton point outside the region.
+        out_dir: (2,) float64 unit rc direction away from the region along the arm.
+        trim_px: arc length (px) of the edge cut at this end.
+        halfwidth: the arm's half width, px (median distance transform along its edge).
+    """
+
+    anchor: FloatArray
+    out_dir: FloatArray
+    trim_px: float
+    halfwidth: float
+
+
+@dataclass
+class Resolution:
+    """The pairing of every crossing region of a graph.
+
+    Attributes:
+        link: lane -> the lane it continues into, both ways.
+        geoms: the geometry of every arm of every region.
+        conf: lane -> the confidence (0.5-1) of its region's pairing.
+        dropped: ids of the edges inside regions (removed from the graph).
+        lanes: edge id -> how many cables run along it (1, or 2 on a shared edge).
+    """
+
+    link: dict[Lane, Lane]
+    geoms: dict[Arm, ArmGeom]
+    conf: dict[Lane, float]
+    dropped: set[int]
+    lanes: dict[int, int]
+
+
+def arclen(rc: FloatArray) -> FloatArray:
+    """Return the cumulative arc length (K,) of (K, 2) points, px, from 0."""
+    if len(rc) < 2:
+        return np.zeros(len(rc))
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rc, axis=0).T))])
+
+
+def unit(v: FloatArray) -> FloatArray:
+    """Return ``v`` scaled to length 1 (zeros when it is about zero)."""
+    n = float(np.hypot(v[0], v[1]))
+    return v / n if n > 1e-9 else np.zeros(2)
+
+
+def angle(a: FloatArray, b: FloatArray) -> float:
+    """Return the angle between two 2-vectors, rad, 0..pi."""
+    return float(np.arccos(np.clip(float(np.dot(unit(a), unit(b))), -1.0, 1.0)))
+
+
+def fit_direction(pts: FloatArray) -> FloatArray:
+    """Return the unit direction of (K, 2) points ordered away from an end, pointing away."""
+    if len(pts) < 2:
+        return np.zeros(2)
+    c = pts - pts.mean(axis=0)
+    _, _, vt = np.linalg.svd(c, full_matrices=False)
+    d = vt[0]
+    if float(np.dot(pts[-1] - pts[0], d)) < 0:
+        d = -d
+    return np.asarray(d, np.float64)
+
+
+def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray) -> float:
+    """Return the bending (rad^2) of going from a0 heading h0 to a1, arriving heading h1.
+
+    The sum of the squared turns onto the chord and off it approximates the bending energy
+    of the smooth curve that joins the two.
+    """
+    chord = a1 - a0
+    if float(np.hypot(*chord)) < 1.0:
+        return angle(h0, h1) ** 2
+    return angle(h0, chord) ** 2 + angle(chord, h1) ** 2
+
+
+def width_cost(hw_a: float, hw_b: float) -> float:
+    """Return the cost (rad^2) of joining arms of half widths ``hw_a`` and ``hw_b`` (px).
+
+    A cable's width is nearly constant: a 30 % difference costs about a 30 degree turn.
+    """
+    if hw_a <= 0 or hw_b <= 0:
+        return 0.0
+    return WIDTH_WEIGHT * float(np.log(hw_a / hw_b)) ** 2
+
+
+def matchings(k: int, forbid: set[frozenset[int]]) -> list[list[tuple[int, int]]]:
+    """Return every matching of arms 0..k-1 (any number left unpaired), no forbidden pair."""
+    out: list[list[tuple[int, int]]] = []
+
+    def rec(free: list[int], cur: list[tuple[int, int]]) -> None:
+        if len(free) < 2:
+            out.append(list(cur))
+            return
+        first, rest = free[0], free[1:]
+        rec(rest, cur)
+        for j in rest:
+            if frozenset((first, j)) in forbid:
+                continue
+            cur.append((first, j))
+            rec([x for x in rest if x != j], cur)
+            cur.pop()
+
+    rec(list(range(k)), [])
+    return out
+
+
+# --- regions ---------------------------------------------------------------------------------
+
+
+def _radius(g: SkeletonGraph, n: int, hw: float, trim_factor: float) -> float:
+    """Return the cut radius around junction ``n``, px: its blob's half size plus a margin."""
+    return g.nodes[n].halfwidth + trim_factor * hw
+
+
+def find_regions(g: SkeletonGraph, *, trim_factor: float, merge_factor: float,
+                 default_hw: float) -> tuple[list[list[int]], dict[int, float], set[int]]:
+    """Group junctions into crossing regions.
+
+    Two junctions are one region when their discs overlap (in the image or along the edge
+    between them), or when a short edge joins two 3-way junctions (the split halves of one X:
+    up to ``merge_factor`` widths, twice that when the edge is thicker than its neighbours,
+    two cables lying along each other).
+
+    Returns:
+        The regions (lists of node ids), the cut radius (px) of every junction and the ids
+        of the edges inside regions.
+    """
+    deg = g.degrees()
+    junc = [n for n, nd in g.nodes.items() if nd.kind == JUNCTION and deg[n] >= 3]
+    inc: dict[int, list[int]] = {n: [] for n in g.nodes}
+    for eid, e in g.edges.items():
+        inc[e.u].append(eid)
+        if e.v != e.u:
+            inc[e.v].append(eid)
+    hw_node: dict[int, float] = {}
+    for n in junc:
+        ws = [edge_halfwidth(g, g.edges[i]) for i in inc[n]]
+        hw_node[n] = float(np.median(ws)) if ws else default_hw
+    rad = {n: _radius(g, n, hw_node[n], trim_factor) for n in junc}
+    parent = {n: n for n in junc}
+
+    def root(n: int) -> int:
+        while parent[n] != n:
+            parent[n] = parent[parent[n]]
+            n = parent[n]
+        return n
+
+    internal: set[int] = set()
+    # Shortest first, and only edges that join two groups: the other edges between the same
+    # junctions close a cycle, a loop of cable through its own crossing, and are arms.
+    for eid, e in sorted(g.edges.items(), key=lambda kv: kv[1].length):
+        if e.u == e.v or e.u not in rad or e.v not in rad or root(e.u) == root(e.v):
+            continue
+        length = e.length
+        others = [edge_halfwidth(g, g.edges[i]) for n in (e.u, e.v) for i in inc[n] if i != eid]
+        hw = float(np.median(others)) if others else default_hw
+        thick = bool(others) and edge_halfwidth(g, e) > 1.2 * hw
+        split_x = deg[e.u] == 3 and deg[e.v] == 3 and (
+            length < merge_factor * 2.0 * hw * (2.0 if thick else 1.0))
+        odd_near = (deg[e.u] % 2 == 1 or deg[e.v] % 2 == 1) and length < 2.0 * 2.0 * hw
+        if length < rad[e.u] + rad[e.v] or split_x or odd_near:
+            parent[root(e.u)] = root(e.v)
+            internal.add(eid)
+    for a, b in itertools.combinations(junc, 2):
+        d = float(np.hypot(*(g.nodes[a].rc - g.nodes[b].rc)))
+        if d < 0.8 * (rad[a] + rad[b]):
+            parent[root(a)] = root(b)
+    groups: dict[int, list[int]] = {}
+    for n in junc:
+        groups.setdefault(root(n), []).append(n)
+    # Edges joining two junctions of one region are inside it unless long (a loop of cable).
+    for eid, e in g.edges.items():
+        if eid in internal or e.u not in rad or e.v not in rad or root(e.u) != root(e.v):
+            continue
+        if e.u != e.v and e.length < rad[e.u] + rad[e.v]:
+            internal.add(eid)
+    return list(groups.values()), rad, internal
+
+
+def _cut_arm(g: SkeletonGraph, arm: Arm, centres: FloatArray, radii: FloatArray, hw: float,
+             fit_factor: float) -> ArmGeom | None:
+    """Cut an arm where it leaves the union of discs; fit its direction beyond. None if inside."""
+    e = g.edges[arm[0]]
+    pts = oriented(e, arm[1])
+    s = arclen(pts)
+    total = float(s[-1])
+    d = np.hypot(pts[:, None, 0] - centres[None, :, 0], pts[:, None, 1] - centres[None, :, 1])
+    inside = (d < radii[None, :]).any(axis=1)
+    outside = np.flatnonzero(~inside)
+    far_junction = g.nodes[e.end_node(1 - arm[1])].kind == JUNCTION and e.u != e.v
+    cap = total / 2.0 if far_junction else total
+    if len(outside) == 0 or float(s[outside[0]]) >= cap:
+        if far_junction or e.u == e.v:
+            i = int(np.searchsorted(s, min(cap, total / 3.0)))
+        else:
+            return None  # an end branch wholly inside the blob: a spur
+    else:
+        i = int(outside[0])
+    i = min(i, len(pts) - 1)
+    trim = float(s[i])
+    fit_len = max(6.0, fit_factor * 2.0 * hw)
+    stop = min(trim + fit_len, total - trim if far_junction else total)
+    seg = pts[(s >= trim) & (s <= max(stop, trim + 2.0))]
+    if len(seg) < 2:
+        seg = pts[i:] if len(pts) - i >= 2 else pts
+    return ArmGeom(anchor=pts[i], out_dir=fit_direction(seg), trim_px=trim, halfwidth=hw)
+
+
+def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom],
+          double: set[int]) -> tuple[list[tuple[Lane, Lane]], float]:
+    """Pair arms by least total bending plus width cost; return the pairs and a confidence."""
+    k = len(arms)
+    forbid = set()
+    if k > 2:
+        forbid = {frozenset((i, j)) for i, j in itertools.combinations(range(k), 2)
+                  if arms[i][0] == arms[j][0]}
+    gs = [geoms[a[:2]] for a in arms]
+    # An edge two cables share is about twice as wide as either.
+    hws = [gm.halfwidth / (2.0 if a[0] in double else 1.0) for a, gm in zip(arms, gs, strict=True)]
+    cost = np.full((k, k), np.inf)
+    for i, j in itertools.combinations(range(k), 2):
+        gi, gj = gs[i], gs[j]
+        c = turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir)
+        cost[i, j] = cost[j, i] = c + width_cost(hws[i], hws[j])
+    if k > MAX_EXACT_ARMS:
+        return _greedy(arms, cost, forbid), 0.5
+    options = matchings(k, forbid)
+    if not options:
+        return [], 1.0
+    # An arm of an edge that starts and ends in this region (a loop of cable through its own
+    # crossing) has no free end: leaving it unpaired would make the loop a cable of its own.
+    sides: dict[int, set[int]] = {}
+    for eid, side, _ in arms:
+        sides.setdefault(eid, set()).add(side)
+    free = np.array([LOOP_UNPAIRED_COST if len(sides[a[0]]) == 2 else UNPAIRED_COST
+                     for a in arms])
+    total_free = float(free.sum())
+    totals = sorted((sum(cost[i, j] - free[i] - free[j] for i, j in mt) + total_free, idx)
+                    for idx, mt in enumerate(options))
+    best = options[totals[0][1]]
+    margin = totals[1][0] - totals[0][0] if len(totals) > 1 else np.pi
+    conf = 0.5 + 0.5 * float(np.clip(margin, 0.0, 1.0))
+    return [(arms[i], arms[j]) for i, j in best], conf
+
+
+def _greedy(arms: list[Lane], cost: FloatArray, forbid: set[frozenset[int]]) -> list[
+        tuple[Lane, Lane]]:
+    cands = sorted((float(cost[i, j]), i, j) for i, j in itertools.combinations(range(len(arms)), 2)
+                   if frozenset((i, j)) not in forbid and cost[i, j] < 2 * UNPAIRED_COST)
+    used: set[int] = set()
+    out = []
+    for _, i, j in cands:
+        if i not in used and j not in used:
+            used |= {i, j}
+            out.append((arms[i], arms[j]))
+    return out
+
+
+def _shared_edges(g: SkeletonGraph, regions: list[list[int]], internal: set[int]) -> set[int]:
+    """Return the edges two cables share: between two odd regions, twice their arms' width."""
+    region_of = {n: i for i, reg in enumerate(regions) for n in reg}
+    arms_of: dict[int, list[int]] = {}
+    for eid, e in g.edges.items():
+        if eid in internal:
+            continue
+        for n in (e.u, e.v):
+            if n in region_of:
+                arms_of.setdefault(region_of[n], []).append(eid)
+    out = set()
+    for eid, e in g.edges.items():
+        ru, rv = region_of.get(e.u), region_of.get(e.v)
+        if eid in internal or ru is None or rv is None or ru == rv:
+            continue
+        if len(arms_of[ru]) % 2 == 0 or len(arms_of[rv]) % 2 == 0:
+            continue
+        others = [edge_halfwidth(g, g.edges[i]) for r in (ru, rv) for i in arms_of[r] if i != eid]
+        if others and edge_halfwidth(g, e) > 1.5 * float(np.median(others)):
+            out.add(eid)
+    return out
+
+
+def _assign_lanes(pairs: list[tuple[Lane, Lane]], geoms: dict[Arm, ArmGeom],
+                  double: set[int]) -> list[tuple[Lane, Lane]]:
+    """Give the two cables on a shared edge lanes by side: lane 0 on the left from u to v."""
+    out = []
+    by_edge: dict[int, list[tuple[Lane, Lane]]] = {}
+    for a, b in pairs:
+        if a[0] in double and b[0] not in double:
+            a, b = b, a
+        if b[0] in double and a[0] not in double:
+            by_edge.setdefault(b[0], []).append((a, b))
+        else:
+            out.append((a, b))
+    for eid, got in by_edge.items():
+        if len(got) != 2:
+            out += got
+            continue
+        side = got[0][1][1]
+        ref = geoms[(eid, side)]
+        along = ref.out_dir if side == 0 else -ref.out_dir  # the edge's u -> v direction
+        offs = [geoms[a[:2]].anchor - ref.anchor for a, _ in got]
+        left = [float(along[0] * v[1] - along[1] * v[0]) for v in offs]
+        if left[1] > left[0]:
+            got.reverse()
+        for copy, (a, _) in enumerate(got):
+            out.append((a, (eid, side, copy)))
+    return out
+
+
+def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_factor: float,
+            default_hw: float) -> Resolution:
+    """Find the crossing regions of ``g``, cut them out and pair their arms.
+
+    The edges inside regions (and end branches wholly inside one) are removed from ``g``.
+    """
+    regions, rad, internal = find_regions(g, trim_factor=trim_factor,
+                                          merge_factor=merge_factor, default_hw=default_hw)
+    double = _shared_edges(g, regions, internal)
+    res = Resolution(link={}, geoms={}, conf={}, dropped=set(internal),
+                     lanes={eid: 2 if eid in double else 1 for eid in g.edges})
+    for region in regions:
+        members = set(region)
+        centres = np.array([g.nodes[n].rc for n in region])
+        radii = np.array([rad[n] for n in region])
+        arms: list[Arm] = []
+        for eid, e in g.edges.items():
+            if eid in internal:
+                continue
+            for side in (0, 1):
+                if e.end_node(side) in members:
+                    arms.append((eid, side))
+        kept: list[Lane] = []
+        for arm in arms:
+            hw = edge_halfwidth(g, g.edges[arm[0]])
+            geom = _cut_arm(g, arm, centres, radii, hw, fit_factor)
+            if geom is None:
+                res.dropped.add(arm[0])
+                continue
+            res.geoms[arm] = geom
+            kept += [(arm[0], arm[1], c) for c in range(res.lanes[arm[0]])]
+        if len(kept) < 2:
+            continue
+        pairs, conf = _pair(kept, res.geoms, double)
+        for a, b in _assign_lanes(pairs, res.geoms, double):
+            res.link[a], res.link[b] = b, a
+            res.conf[a] = res.conf[b] = conf
+    for eid in res.dropped:
+        g.edges.pop(eid, None)
+        res.lanes.pop(eid, None)
+    return res
