@@ -28,7 +28,7 @@ from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
-from routing.lookahead import Move, choose_move, next_paper_move
+from routing.lookahead import Move, PhysicsPredictor, Predictor, choose_move, next_paper_move
 from routing.planner import plan
 
 FloatArray = npt.NDArray[np.float64]
@@ -173,6 +173,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
     observer = _Observer(board, graph, exp.perception, rng)
     row["goal_sequence"] = _text(goal.sequence)
     routing_ms: list[float] = []
+    predictor = PhysicsPredictor(board)
     failed: set[tuple[int, ...]] = set()
     actions, success = 0, False
     prev: tuple[int, ...] | None = None
@@ -190,7 +191,8 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
         row.setdefault("start_sequence", _text(current.sequence))
         t = time.perf_counter_ns()
         result = plan(graph, current, goal)
-        move, predicted, n_cand = _choose(exp.planner, graph, result, current, goal, failed)
+        move, predicted, n_cand = _choose(exp.planner, graph, result, current, goal, failed,
+                                          predictor)
         routing_ms.append((time.perf_counter_ns() - t) / 1e6)
         if move is None:
             success = True
@@ -226,14 +228,14 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
 
 
 def _choose(planner: PlannerKind, graph: RegionGraph, result: Plan, current: Encoding,
-            goal: Encoding, failed: set[tuple[int, ...]]
+            goal: Encoding, failed: set[tuple[int, ...]], predictor: Predictor
             ) -> tuple[Move | None, float | None, int]:
     """Return (move, predicted remaining cost, candidates scored) for the planner."""
     if result.done:
         return None, None, 0
     if planner is PlannerKind.PAPER:
         return next_paper_move(result, current, failed), None, 1
-    choice = choose_move(graph, result, current, goal, failed)
+    choice = choose_move(graph, result, current, goal, failed, predict=predictor)
     if choice is None:
         return None, None, 0
     return choice.move, choice.predicted_cost, choice.candidates

@@ -77,8 +77,13 @@ class SimParams:
         bend_damping: rotary damping, in units of the critical damping of one joint.
         lifted_friction: friction of the lifted (grasped) segments relative to the table's.
         carry_speed_mm_s: the gripper's speed along the straight carry line.
-        grip_force: the gripper's maximum force, in units of the whole cable's friction.
-        hold_force: the extra grippers' maximum force, same units.
+        grip_force: the gripper's maximum force, in units of the whole cable's friction: high,
+            as a position-controlled arm's, so the grasped point reaches the place point and
+            drags the cable (which slides around the frictionless components) after it.
+        hold_force: the extra grippers' maximum force, same units; a hold whose pin works at
+            this limit for ``release_steps`` steps in a row is let go (the held points make
+            the move infeasible: the cable between a hold and the gripper is taut).
+        release_steps: see ``hold_force``.
         settle_speed_mm_s: settled when no segment moves faster than this.
         settle_max_steps: step cap of one settle.
         wall_radius_mm: half-thickness of a tunnel's walls.
@@ -94,8 +99,9 @@ class SimParams:
     bend_damping: float = 0.5
     lifted_friction: float = 0.1
     carry_speed_mm_s: float = 400.0
-    grip_force: float = 3.0
+    grip_force: float = 40.0
     hold_force: float = 3.0
+    release_steps: int = 5
     settle_speed_mm_s: float = 2.0
     settle_max_steps: int = 600
     wall_radius_mm: float = 1.0
@@ -113,6 +119,7 @@ class ActionRecord:
         place_error_mm: distance between the grasped cable point and the place point when
             the gripper let go (large when the cable snagged and the gripper could not pull).
         resolved: number of lifted segments pushed out of a component when lowered.
+        released: number of holds let go during the carry because they made it infeasible.
     """
 
     steps: int
@@ -121,6 +128,7 @@ class ActionRecord:
     segment: int
     place_error_mm: float
     resolved: int
+    released: int = 0
 
 
 class CableSim:
@@ -549,7 +557,7 @@ class CableSim:
         lifted = self._lift_set(seg, lift_radius_mm)
         whole = self._friction_force * self.n_segments
 
-        holds: list[pymunk.Constraint] = []
+        holds: list[tuple[pymunk.PivotJoint, pymunk.GearJoint]] = []
         for f in fixed_mm:
             i, loc = self._nearest(f)
             if i in lifted:
@@ -560,9 +568,10 @@ class CableSim:
             pin.max_force = prm.hold_force * whole
             lock = pymunk.GearJoint(self.space.static_body, b, b.angle, 1.0)
             lock.max_force = prm.hold_force * whole * self._seg_len
-            holds += [pin, lock]
-        if holds:
-            self.space.add(*holds)
+            holds.append((pin, lock))
+            self.space.add(pin, lock)
+        strained = [0] * len(holds)  # consecutive steps at the force limit; -1: let go
+        released = 0
 
         grip_body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
         start = np.asarray(body.local_to_world(_xy(anchor)))
@@ -583,6 +592,7 @@ class CableSim:
                 grip_body.velocity = _xy(direction * v)
                 self.step()
                 travelled += v * dt
+                released += self._release_strained(holds, strained)
         grip_body.velocity = (0.0, 0.0)
         grip_body.position = _xy(target)
         for _ in range(20):
@@ -597,12 +607,34 @@ class CableSim:
         error = float(np.hypot(*(np.asarray(body.local_to_world(_xy(anchor))) - target)))
         self.space.remove(grip, grip_body)
         _, settled = self.settle()
-        if holds:
-            self.space.remove(*holds)
+        kept = [c for k, h in enumerate(holds) if strained[k] >= 0 for c in h]
+        if kept:
+            self.space.remove(*kept)
             _, settled = self.settle()
         return ActionRecord(steps=self.steps_total - start_steps,
                             wall_ms=(time.perf_counter() - t0) * 1000.0, settled=settled,
-                            segment=seg, place_error_mm=error, resolved=resolved)
+                            segment=seg, place_error_mm=error, resolved=resolved,
+                            released=released)
+
+    def _release_strained(self, holds: list[tuple[pymunk.PivotJoint, pymunk.GearJoint]],
+                          strained: list[int]) -> int:
+        """Let go of the holds that worked at their force limit too long; return how many.
+
+        ``strained[k]`` counts hold k's consecutive steps at the limit, -1 once let go
+        (updated in place).
+        """
+        out = 0
+        dt = self.params.dt_s
+        for k, (pin, lock) in enumerate(holds):
+            if strained[k] < 0:
+                continue
+            at_limit = pin.impulse / dt >= 0.95 * pin.max_force
+            strained[k] = strained[k] + 1 if at_limit else 0
+            if strained[k] >= self.params.release_steps:
+                self.space.remove(pin, lock)
+                strained[k] = -1
+                out += 1
+        return out
 
 
 def _chunks(indices: Sequence[int]) -> list[list[int]]:

@@ -3,12 +3,14 @@
 A :class:`Move` is what a robot executes: one pick, one place, and the points other arms hold.
 :func:`paper_moves` turns the paper's plan into moves in plan order, holding a fixed point
 only when the cable between it and the pick is long enough to reach the place point.
-:func:`choose_move` is the improved ("lookahead") planner: it adds multi-edit candidates
-(drag a free cable end through every pending edit at that end; replace a whole wrong stretch
-between two fixed points with one pick at its middle), predicts each candidate's resulting
-cable geometrically (:func:`predict_path`: follow-the-leader on the polyline, the held points
-and the place point fixed), encodes the prediction and executes the candidate whose predicted
-remaining modified-Levenshtein cost is lowest. Pure: no simulator calls.
+:func:`choose_move` is the improved ("lookahead") planner: besides the paper's next move it
+offers multi-edit candidates (drag a free cable end to the goal's end; move a whole wrong
+stretch between two fixed points at once; put the cable's point at 1/4, 1/2, 3/4 of its
+length onto the goal path's point at the same fraction), predicts each candidate's resulting
+cable with a model (:class:`PhysicsPredictor`: the cable simulator on the observed path; or
+:func:`predict_path`: follow-the-leader on the polyline, components ignored), encodes the
+prediction and executes the candidate whose predicted remaining modified-Levenshtein cost is
+lowest. Pure with respect to its inputs: it never touches the caller's simulation.
 
 >>> path = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
 >>> predict_path(path, Move((30.0, 0.0), (30.0, 10.0), ())).round(1)[-1].tolist()
@@ -19,13 +21,14 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Collection
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from data.board import XY
+from data.board import XY, BoardSpec
+from data.sim import CableSim
 from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.levenshtein import align
@@ -52,7 +55,8 @@ class Move:
         holds_mm: (x, y) mm points held still by other arms during the move.
         label: where the move comes from: ``"paper"`` (a plan action), ``"free"`` (a plan
             action without holds), ``"end"`` (a free end dragged through the edits at that
-            end), ``"stretch"`` (a wrong stretch between two fixed points moved as one).
+            end), ``"stretch"`` (a wrong stretch between two fixed points moved as one),
+            ``"match"`` (a cable point put on the goal path's point at the same arc fraction).
         edit: the plan edit's kind (``"replace"``, ``"remove"``, ``"insert"``) or ``"multi"``.
     """
 
@@ -254,6 +258,74 @@ def multi_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     return out
 
 
+#: Predictor: the cable after a move, from the cable before it ((N, 2) float64 mm each).
+Predictor = Callable[[FloatArray, Move], FloatArray]
+#: Segment length (mm) of the physics predictor's cable: coarser than the world's, cheaper.
+PREDICT_SEGMENT_MM = 10.0
+#: Weight (per mm of mean distance to the goal path) of the shape term that breaks ties
+#: between candidates predicted to leave the same edit cost.
+SHAPE_WEIGHT = 1.0 / 1000.0
+#: Arc-length fractions at which the cable is moved onto the goal path's same fraction.
+CORRESPONDENCE = (0.25, 0.5, 0.75)
+#: Plan actions offered as alternatives (the first ones, after the next).
+PLAN_CANDIDATES = 2
+
+
+class PhysicsPredictor:
+    """Predict a move's result with the cable simulator: a cable laid along the observed path.
+
+    The model's cable is coarser (``segment_mm``) than an observed one; the board is the
+    graph's. Pure with respect to the caller: each call builds its own simulation.
+    """
+
+    def __init__(self, board: BoardSpec, segment_mm: float = PREDICT_SEGMENT_MM) -> None:
+        self.board, self.segment_mm = board, segment_mm
+
+    def __call__(self, path: FloatArray, move: Move) -> FloatArray:
+        """Return the predicted centreline: (M, 2) float64 board mm."""
+        sim = CableSim(self.board, path, segment_mm=self.segment_mm)
+        sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm))
+        return sim.path_mm()
+
+
+def _resample(path: FloatArray, n: int) -> FloatArray:
+    cum = _cumlen(path)
+    s = np.linspace(0.0, float(cum[-1]), n)
+    out: FloatArray = np.stack([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])],
+                               axis=1)
+    return out
+
+
+def shape_distance(path: FloatArray, goal_path: FloatArray, n: int = 32) -> float:
+    """Return the mean distance (mm) between points at equal arc-length fractions.
+
+    Args:
+        path, goal_path: (N, 2) and (M, 2) float64 board mm, in matched orientation.
+    """
+    a, b = _resample(path, n), _resample(goal_path, n)
+    return float(np.hypot(*(a - b).T).mean())
+
+
+def correspondence_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[Move]:
+    """Return moves that put a cable point on the goal path's point at the same arc fraction.
+
+    Holds: the nearest matched elements either side that can reach (as the plan's actions).
+    """
+    gpath, _ = _goal_path(plan, goal)
+    cpath = current.path_mm
+    c_len, g_len = float(_cumlen(cpath)[-1]), float(_cumlen(gpath)[-1])
+    holds = [(a.fixed_before_mm, a.fixed_after_mm) for a in plan.actions[:1]]
+    out = []
+    for f in CORRESPONDENCE:
+        pick, place = _point(cpath, f * c_len), _point(gpath, f * g_len)
+        out.append(Move(pick, place, (), "match"))
+        for h in holds:
+            kept = reachable_holds(cpath, pick, place, h)
+            if kept:
+                out.append(Move(pick, place, kept, "match"))
+    return out
+
+
 @dataclass(frozen=True)
 class Choice:
     """The improved planner's pick: the move, its predicted remaining cost, the candidates."""
@@ -263,39 +335,61 @@ class Choice:
     candidates: int
 
 
-def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
-                failed: Collection[tuple[int, ...]] = ()) -> Choice | None:
-    """Return the candidate move with the lowest predicted remaining cost (None when done).
+def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
+                    goal: Encoding) -> list[Move]:
+    """Return the alternatives to the plan's next action.
 
-    Candidates: the plan's actions (with reachable holds, and without holds) and the
-    multi-edit moves of :func:`multi_moves`; moves already seen to change nothing are
-    skipped. Ties go to the earlier candidate (the plan's order first).
+    Plan actions 2 to ``PLAN_CANDIDATES`` (with reachable holds), the end drags and stretch
+    moves of :func:`multi_moves`, and :func:`correspondence_moves` without holds.
+    """
+    cands = paper_moves(plan, current)[1:PLAN_CANDIDATES]
+    cands += multi_moves(graph, plan, current, goal)
+    cands += [m for m in correspondence_moves(plan, current, goal) if not m.holds_mm]
+    return cands
+
+
+def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
+                failed: Collection[tuple[int, ...]] = (), *,
+                predict: Predictor | None = None) -> Choice | None:
+    """Return the move predicted to leave the lowest cost (None when done).
+
+    Candidates: the paper's move (:func:`next_paper_move`) and :func:`candidate_moves`. The
+    lowest predicted remaining modified-Levenshtein cost wins, ties broken by
+    ``SHAPE_WEIGHT`` times the predicted cable's mean distance (mm) to the goal path, then
+    by order (the paper's move first). When no candidate is predicted to lower the cost, the
+    paper's move. Moves already seen to change nothing are skipped; a move predicted to
+    reach the goal is taken at once.
+
+    Args:
+        predict: the model of a move's result; default :func:`predict_path` (geometric,
+            components ignored); :class:`PhysicsPredictor` simulates it.
     """
     if plan.done:
         return None
-    cands: list[Move] = []
-    for m in paper_moves(plan, current):
-        cands.append(m)
-        if m.holds_mm:
-            cands.append(Move(m.pick_mm, m.place_mm, (), "free", m.edit))
-    cands += multi_moves(graph, plan, current, goal)
+    model: Predictor = predict if predict is not None else predict_path
+    first = next_paper_move(plan, current, failed)
+    if first is None:  # pragma: no cover - a plan that is not done has actions
+        return None
+    gpath, _ = _goal_path(plan, goal)
     seen: set[tuple[int, ...]] = set(failed)
-    best: Choice | None = None
+    best = Choice(first, plan.cost, 0)
     best_score = math.inf
     n = 0
-    for m in cands:
+    for m in [first, *candidate_moves(graph, plan, current, goal)]:
         k = m.key()
         if k in seen:
             continue
         seen.add(k)
         n += 1
-        # The prediction ignores the components: leave the plan's first move only for a
-        # candidate predicted at least one edit better.
-        raw = predicted_cost(graph, current.path_mm, m, goal)
-        c = raw + (0.0 if n == 1 else DEVIATE)
-        if best is None or c < best_score:
-            best, best_score = Choice(m, raw, 0), c
-    if best is None:
-        first = paper_moves(plan, current)[0]
-        return Choice(first, plan.cost, 0)
+        out = model(current.path_mm, m)
+        enc = encode_path(graph, out)
+        raw, _, _ = align(enc.sequence, goal.sequence, tunnel_min=graph.n_regions)
+        score = float(raw) + SHAPE_WEIGHT * min(shape_distance(out, gpath),
+                                                shape_distance(out[::-1], gpath))
+        if score < best_score:
+            best, best_score = Choice(m, float(raw), 0), score
+        if raw == 0:
+            break
+    if best.predicted_cost >= plan.cost:  # nothing is predicted to help: the paper's move
+        best = Choice(first, plan.cost, 0)
     return Choice(best.move, best.predicted_cost, n)

@@ -205,3 +205,29 @@ def test_curated_loader_rejects_bad_files(tmp_path: Path) -> None:
         json.dumps({"name": "x", "length_mm": -1, "path_mm": [[0, 0], [1, 1]]}))
     with pytest.raises(CuratedGoalError, match="length_mm"):
         curated_goals(tmp_path)
+
+
+def test_gripper_reaches_the_place_and_lets_go_of_an_infeasible_hold() -> None:
+    # 100 mm of cable between the hold (x = 150) and the pick (x = 250) cannot reach a
+    # place 180 mm from the hold: the position-controlled gripper gets there all the same,
+    # the hold is let go and the cable is dragged after the gripper.
+    sim = CableSim(_board(PEG), STRAIGHT)
+    rec = sim.pick_place((250.0, 100.0), (330.0, 260.0), fixed_mm=[(150.0, 100.0)])
+    assert rec.released == 1
+    assert rec.place_error_mm < 3.0
+    assert _grasped_point(sim, (330.0, 260.0)) < 3.0
+    # A feasible hold is kept.
+    sim = CableSim(_board(PEG), STRAIGHT)
+    rec = sim.pick_place((250.0, 100.0), (220.0, 140.0), fixed_mm=[(150.0, 100.0)])
+    assert rec.released == 0
+    assert rec.place_error_mm < 3.0
+
+
+def test_gripper_drags_a_cable_hooked_on_a_peg_to_a_far_place() -> None:
+    # The cable is hooked under the peg; its far end is carried 250 mm away: it slides
+    # around the frictionless peg instead of stopping short.
+    sim = CableSim(_board(PEG), STRAIGHT)
+    sim.pick_place((200.0, 100.0), (200.0, 200.0))
+    rec = sim.pick_place((50.0, 100.0), (60.0, 290.0))
+    assert rec.place_error_mm < 3.0
+    assert sim.overlaps() == []

@@ -7,17 +7,21 @@ import math
 import numpy as np
 
 from data.board import board_from_dict
+from data.sim import CableSim
 from data.types import RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.lookahead import (
     Move,
+    PhysicsPredictor,
     arc_position,
     choose_move,
+    correspondence_moves,
     next_paper_move,
     paper_moves,
     predict_path,
     reachable_holds,
+    shape_distance,
 )
 from routing.planner import plan
 
@@ -96,3 +100,33 @@ def test_lookahead_is_done_when_matched() -> None:
     g = _graph()
     cur = encode_path(g, _line(60.0))
     assert choose_move(g, plan(g, cur, cur), cur, cur) is None
+
+
+def test_shape_distance_and_correspondence_moves() -> None:
+    g = _graph()
+    cur, goal = encode_path(g, _line(60.0)), encode_path(g, _line(140.0))
+    assert math.isclose(shape_distance(cur.path_mm, goal.path_mm), 80.0, rel_tol=1e-9)
+    assert shape_distance(cur.path_mm, cur.path_mm) == 0.0
+    moves = correspondence_moves(plan(g, cur, goal), cur, goal)
+    assert {m.pick_mm for m in moves} == {(60.0, 60.0), (100.0, 60.0), (140.0, 60.0)}
+    for m in moves:  # each place is the goal point at the pick's arc fraction
+        assert math.isclose(m.place_mm[0], m.pick_mm[0])
+        assert m.place_mm[1] == 140.0
+
+
+def test_physics_lookahead_move_reaches_the_goal_in_the_simulator() -> None:
+    # Three pegs in a column: the cable below them must end above them. The physics model
+    # predicts the chosen move; executing it in a fresh simulator gives the predicted cost.
+    g = _graph(40.0, 100.0, 160.0)
+    sim = CableSim(g.board, _line(20.0), seed=0)
+    cur = encode_path(g, sim.path_mm())
+    goal = encode_path(g, _line(180.0))
+    p = plan(g, cur, goal)
+    choice = choose_move(g, p, cur, goal, predict=PhysicsPredictor(g.board))
+    assert choice is not None
+    assert choice.candidates > 1
+    assert choice.predicted_cost < p.cost
+    m = choice.move
+    sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm))
+    after = plan(g, encode_path(g, sim.path_mm()), goal)
+    assert after.cost == choice.predicted_cost
