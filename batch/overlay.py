@@ -16,6 +16,9 @@ _CABLE = (40, 40, 230)
 _GOAL = (40, 200, 40)
 _ARROW = (0, 200, 255)
 _FIXED = (255, 60, 200)
+_REGION_ID = (120, 80, 0)
+_LEGEND = (("regions", _REGION), ("cable", _CABLE), ("goal", _GOAL),
+           ("action: pick -> place", _ARROW), ("held points", _FIXED))
 
 
 def _px(det: FrameDetection, pts_mm: FloatArray) -> npt.NDArray[np.int32]:
@@ -35,8 +38,11 @@ def draw_overlay(image: U8Image, det: FrameDetection, graph: RegionGraph, plan: 
         poly = _px(det, r.polygon)
         cv2.polylines(out, [poly], True, _REGION, 1, cv2.LINE_AA)
         c = _px(det, np.array([r.centroid]))[0]
-        cv2.putText(out, str(r.id), (int(c[0]) - 6, int(c[1]) + 4), cv2.FONT_HERSHEY_SIMPLEX,
-                    0.35 * scale, _REGION, 1, cv2.LINE_AA)
+        org = (int(c[0]) - 7, int(c[1]) + 5)
+        cv2.putText(out, str(r.id), org, cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale,
+                    (255, 255, 255), 3, cv2.LINE_AA)
+        cv2.putText(out, str(r.id), org, cv2.FONT_HERSHEY_SIMPLEX, 0.45 * scale, _REGION_ID,
+                    1, cv2.LINE_AA)
     if goal_mm is not None and len(goal_mm) > 1:
         cv2.polylines(out, [_px(det, goal_mm)], False, _GOAL, thick, cv2.LINE_AA)
     cable = np.round(det.cable.points_px).astype(np.int32)
@@ -52,8 +58,17 @@ def draw_overlay(image: U8Image, det: FrameDetection, graph: RegionGraph, plan: 
                 c = _px(det, np.array([f]))[0]
                 cv2.circle(out, (int(c[0]), int(c[1])), 4 * thick, _FIXED, thick, cv2.LINE_AA)
     text = f"cost {plan.cost:g}, {len(plan.actions)} actions" + (" (done)" if plan.done else "")
-    cv2.putText(out, text, (10, int(24 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.7 * scale,
-                (255, 255, 255), thick + 2, cv2.LINE_AA)
-    cv2.putText(out, text, (10, int(24 * scale)), cv2.FONT_HERSHEY_SIMPLEX, 0.7 * scale,
-                (20, 20, 20), thick, cv2.LINE_AA)
+    _label(out, text, (10, int(24 * scale)), 0.7 * scale, (20, 20, 20), thick)
+    for k, (name, colour) in enumerate(_LEGEND):
+        y = int((48 + 20 * k) * scale)
+        cv2.line(out, (10, y - 5), (34, y - 5), colour, thick + 1, cv2.LINE_AA)
+        _label(out, name, (40, y), 0.5 * scale, (20, 20, 20), 1)
     return out
+
+
+def _label(img: U8Image, text: str, org: tuple[int, int], size: float,
+           colour: tuple[int, int, int], thick: int) -> None:
+    """Draw dark text on a light halo, readable on any background."""
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, size, (255, 255, 255), thick + 3,
+                cv2.LINE_AA)
+    cv2.putText(img, text, org, cv2.FONT_HERSHEY_SIMPLEX, size, colour, thick, cv2.LINE_AA)

@@ -26,6 +26,7 @@ from typing import Any
 from batch.bags import split_bag
 from batch.camera import CameraCalibration, load_camera_file
 from batch.frames import FrameProcessor, RunConfig, frame_name
+from batch.html_report import write_html_report
 from batch.inputs import Source, SourceKind, iter_source_frames, list_sources
 from batch.sinks import Manifest, Row, write_atomic
 from data.errors import InputError
@@ -169,8 +170,14 @@ def _tasks(sources: list[Source], topic: str | None, done: set[tuple[str, int]])
 
 
 def _root(inputs: tuple[str, ...]) -> str:
-    dirs = [str(Path(p).resolve() if Path(p).is_dir() else Path(p).resolve().parent)
-            for p in inputs if Path(p).exists()]
+    """Return the folder frame names are relative to: the inputs' common folder."""
+
+    def folder(p: Path) -> Path:
+        # A ROS2 bag is a folder, but it names its frames as a file would.
+        is_bag_dir = p.is_dir() and (p / "metadata.yaml").is_file()
+        return p.resolve() if p.is_dir() and not is_bag_dir else p.resolve().parent
+
+    dirs = [str(folder(Path(p))) for p in inputs if Path(p).exists()]
     return os.path.commonpath(dirs) if dirs else os.getcwd()
 
 
@@ -264,6 +271,7 @@ def _run(opts: RunOptions, out: Path, t0: float) -> RunSummary:
     summary.wall_s = time.perf_counter() - t0
     summary.exit_code = EXIT_OK if summary.failed == 0 and not stop else EXIT_SOME_FAILED
     _write_run_json(out, opts, summary)
+    write_html_report(out)
     log.info("done: %d frames, %d ok, %d failed, %.1f s", summary.frames, summary.ok,
              summary.failed, summary.wall_s)
     return summary

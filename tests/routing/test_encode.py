@@ -78,11 +78,11 @@ def _check_encoding(graph: RegionGraph, enc: Encoding) -> None:
     assert (np.diff(spans[:, 0]) >= -1e-9).all()
     assert spans.min() >= 0.0
     assert spans.max() <= total + 1e-9
-    # the spans reach the path's ends unless an end lies inside a tunnel
+    # the spans reach the path's ends unless an end lies in (or on) a tunnel
     holes = shapely.union_all([shapely.Polygon(c.outline()) for c in graph.board.tunnels])
-    if not holes.contains(shapely.Point(enc.path_mm[0])):
+    if not holes.intersects(shapely.Point(enc.path_mm[0])):
         assert spans[0, 0] == pytest.approx(0.0, abs=1e-9)
-    if not holes.contains(shapely.Point(enc.path_mm[-1])):
+    if not holes.intersects(shapely.Point(enc.path_mm[-1])):
         assert spans[-1, 1] == pytest.approx(total, abs=1e-6)
 
 

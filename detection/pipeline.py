@@ -1,0 +1,439 @@
+"""The per-frame detection pipeline: image checks, board, layout, cable, path in mm.
+
+``Detector`` keeps what can be kept across the frames of one board: the spec's template for
+scoring corner orders, the layout (re-detected only when the board moves), and the mask of
+component pixels the cable segmentation leaves out.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from data.board import BoardSpec, shape_outline
+from data.errors import InputError
+from data.types import BoardPose, Centreline, Failure, FailureReason, FrameDetection, Layout
+from detection.assemble import Piece, assemble
+from detection.board import (
+    BoardTemplate,
+    find_board_quad,
+    free_orientation,
+    grow_shape,
+    make_template,
+    orient_quad,
+    pose_from_corners,
+    track_board_quad,
+)
+from detection.cable import CableColor, color_mask, parse_color, segment_cable
+from detection.image import check_image
+from detection.layout import (
+    DetectedShape,
+    detect_components,
+    layout_free_from_shapes,
+    layout_from_shapes,
+)
+from detection.trace import trace_mask
+
+FloatArray = npt.NDArray[np.float64]
+U8Image = npt.NDArray[np.uint8]
+
+#: The board counts as not moved when no corner moved more than this (px).
+STABLE_PX = 1.5
+#: Components are left out of the cable search grown by this (mm).
+EXCLUDE_GROW_MM = 2.5
+#: The cable is searched for on the board, this far (mm) inside its edge (the dark rim and
+#: the board's shadow on the table look like cables to a colour segmentation).
+EDGE_INSET_MM = 1.5
+#: A path end leaves the board when the cable mask reaches the board's edge within this
+#: distance (mm) of it.
+LEAVE_MM = 10.0
+#: Width (px) of the band along the inset board edge that tells a cable leaving the board.
+EDGE_BAND_PX = 3
+#: A cable seen only between these distances (mm) outside the board is CABLE_OFF_BOARD.
+RING_MM = (12.0, 80.0)
+#: Assembled paths shorter than this (mm) are not a cable (a shadow edge, a speck).
+MIN_CABLE_MM = 80.0
+#: A second traced path at least this share of the longest one makes the frame ambiguous.
+AMBIGUOUS_RATIO = 0.5
+#: The shortest cable piece kept, as a share of the image's smaller side.
+MIN_PIECE_FRACTION = 0.02
+#: ... and the least length / width of a piece (short pieces between components are stubby).
+MIN_PIECE_ASPECT = 1.2
+#: Colours segmented with the segmenter's own strict shape filters.
+_STRICT_COLORS = frozenset({"auto", "white", "grey", "gray"})
+#: Extra pixels allowed on top of the longest tunnel when bridging gaps in the trace.
+GAP_SLACK_PX = 25.0
+
+
+@dataclass(frozen=True, eq=False)
+class _Masks:
+    """Where the cable is searched for, in a window of the frame.
+
+    Attributes:
+        roi: (x0, y0, x1, y1) px, the board's window.
+        exclude: (y1 - y0, x1 - x0) bool, left out of the cable search (off the board,
+            components).
+        edge: the same shape, the band along the inside of the searched board's edge.
+        ring_roi, ring: the window and left-out mask of the off-board search.
+    """
+
+    roi: tuple[int, int, int, int]
+    exclude: npt.NDArray[np.bool_]
+    edge: npt.NDArray[np.bool_]
+    ring_roi: tuple[int, int, int, int]
+    ring: npt.NDArray[np.bool_]
+
+
+@dataclass(frozen=True, eq=False)
+class _Cache:
+    """What one board pose gives: the layout and the cable-search masks."""
+
+    corners_px: FloatArray
+    layout: Layout
+    masks: _Masks
+    max_gap_px: float
+    shapes: tuple[DetectedShape, ...]  # the raw detections, board frame of ``shapes_pose``
+    shapes_pose: BoardPose
+
+
+def _ms(t0: int) -> float:
+    return (time.perf_counter_ns() - t0) / 1e6
+
+
+class Detector:
+    """Detect the board, its layout and the cable in frames of one board.
+
+    Args:
+        board: the spec, or None to build one from the detections (``"board": "detect"``).
+        size_mm: the board's (width, height) mm; required when ``board`` is None.
+        color: the cable colour for ``detection.cable.segment_cable`` ("auto", a name, or
+            "#rrggbb"). With "auto", the colour is named on a board's first frame (the
+            segmenter's own choice) and used as if given for the frames after it.
+        relayout: re-detect the layout on every frame instead of only when the board moves.
+
+    Raises:
+        InputError: for a bad colour, or neither a board nor a size.
+    """
+
+    def __init__(self, board: BoardSpec | None, size_mm: tuple[float, float] | None = None,
+                 color: str = "auto", *, relayout: bool = False) -> None:
+        if board is None and size_mm is None:
+            raise InputError("Detector: give a board spec or the board's size_mm, got neither")
+        if size_mm is not None and (len(size_mm) != 2 or min(size_mm) <= 0):
+            raise InputError(f"Detector: size_mm must be (width, height) > 0, got {size_mm!r}")
+        parse_color(color)  # raises InputError for an unknown colour
+        self.board = board
+        self.size_mm: tuple[float, float] = (
+            (board.width_mm, board.height_mm) if board is not None else
+            (float(size_mm[0]), float(size_mm[1])) if size_mm is not None else (0.0, 0.0))
+        self.color = color
+        self._color = color  # the colour in use: "auto" resolved to a name per board
+        self.relayout = relayout
+        self._template: BoardTemplate | None = make_template(board) if board is not None \
+            else None
+        self._cache: _Cache | None = None
+
+    @property
+    def detections(self) -> tuple[BoardPose, tuple[DetectedShape, ...]] | None:
+        """Return the raw component detections of the cached layout and the pose they are
+        in (board frame mm under that pose), or None before the first layout."""
+        c = self._cache
+        return None if c is None else (c.shapes_pose, c.shapes)
+
+    # --- stages ---------------------------------------------------------------------------
+
+    def _pose(self, img: U8Image, quad: FloatArray) -> BoardPose | Failure:
+        """Order the quad's corners: keep the cached order while the board has not moved."""
+        if self._cache is not None:
+            prev = self._cache.corners_px
+            for k in range(4):
+                q = np.roll(quad, -k, axis=0)
+                if np.hypot(*(q - prev).T).max() <= STABLE_PX:
+                    return pose_from_corners(q, self.size_mm)
+        if self._template is None:
+            return free_orientation(quad, self.size_mm)
+        gray = np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+        res = orient_quad(gray, quad, self._template)
+        return res if isinstance(res, Failure) else res[0]
+
+    def _layout(self, img: U8Image, pose: BoardPose
+                ) -> tuple[_Cache, npt.NDArray[np.bool_] | Failure | None] | Failure:
+        """Return the cached layout while the board is still, else detect it anew.
+
+        A new layout is detected with the cable left out: the cable is segmented first
+        (components masked by the spec at the corner pose), and its mask, returned with the
+        cache, is reused for this frame's trace. None: the cached layout was used.
+        """
+        c = self._cache
+        if c is not None and not self.relayout and \
+                np.hypot(*(pose.corners_px - c.corners_px).T).max() <= STABLE_PX:
+            return c, None
+        shape = img.shape[:2]
+        first = self._search_masks(shape, pose, self.board)
+        roi = first.roi
+        if self.color == "auto":
+            self._resolve_color(img, roi, first.exclude)
+        mask = self._segment(img, roi, first.exclude)
+        ignore = None
+        if not isinstance(mask, Failure):
+            x0, y0, x1, y1 = roi
+            ignore = np.zeros(shape, np.bool_)
+            ignore[y0:y1, x0:x1] = mask
+        shapes, score = detect_components(img, pose, self.size_mm, ignore=ignore)
+        if self.board is None:
+            layout: Layout | Failure = layout_free_from_shapes(shapes, pose, self.size_mm)
+        else:
+            layout = layout_from_shapes(shapes, pose, self.board, score)
+        if isinstance(layout, Failure):
+            return layout
+        masks = self._search_masks(shape, layout.pose, layout.board)
+        if self.board is None or masks.roi != roi:
+            # the detected components (detect mode) or the window changed: search again
+            mask = self._segment(img, masks.roi, masks.exclude)
+        cache = _Cache(pose.corners_px.copy(), layout, masks,
+                       self._max_gap_px(layout),
+                       tuple(shapes), pose)
+        self._cache = cache
+        return cache, mask
+
+    def _search_masks(self, shape: tuple[int, ...], pose: BoardPose,
+                      board: BoardSpec | None) -> _Masks:
+        """Return the cable search window and masks, and the off-board (ring) ones.
+
+        The cable search covers the board's bounding box and leaves out everything but the
+        board (inset by ``EDGE_INSET_MM``) and its components (grown by
+        ``EXCLUDE_GROW_MM``); the off-board search covers the ring ``RING_MM`` only.
+        """
+        h, w = int(shape[0]), int(shape[1])
+        bw, bh = self.size_mm
+
+        def box(m: float) -> FloatArray:
+            return _densify_px(pose, np.array([[-m, -m], [bw + m, -m], [bw + m, bh + m],
+                                               [-m, bh + m]]))
+
+        def window(poly: FloatArray) -> tuple[int, int, int, int]:
+            x0 = max(0, math.floor(float(poly[:, 0].min())) - 2)
+            y0 = max(0, math.floor(float(poly[:, 1].min())) - 2)
+            x1 = min(w, math.ceil(float(poly[:, 0].max())) + 3)
+            y1 = min(h, math.ceil(float(poly[:, 1].max())) + 3)
+            return (x0, y0, x1, y1) if x1 - x0 >= 8 and y1 - y0 >= 8 else (0, 0, w, h)
+
+        def fill(mask: U8Image, win: tuple[int, int, int, int], poly_px: FloatArray,
+                 value: int) -> None:
+            off = np.array(win[:2], np.float64)
+            cv2.fillPoly(mask, [np.round((poly_px - off) * 16).astype(np.int32)], value,
+                         cv2.LINE_8, shift=4)
+
+        board_px = box(-EDGE_INSET_MM)
+        roi = window(board_px)
+        keep = np.zeros((roi[3] - roi[1], roi[2] - roi[0]), np.uint8)
+        fill(keep, roi, board_px, 255)
+        inner = cv2.erode(keep, np.ones((2 * EDGE_BAND_PX + 1, 2 * EDGE_BAND_PX + 1), np.uint8))
+        edge = (keep > 0) & (inner == 0)
+        for comp in board.components if board is not None else ():
+            outline = shape_outline(grow_shape(comp.shape, EXCLUDE_GROW_MM), sides=32)
+            fill(keep, roi, pose.mm_to_px(outline), 0)
+        outer = box(RING_MM[1])
+        ring_roi = window(outer)
+        ring = np.zeros((ring_roi[3] - ring_roi[1], ring_roi[2] - ring_roi[0]), np.uint8)
+        fill(ring, ring_roi, outer, 255)
+        fill(ring, ring_roi, box(RING_MM[0]), 0)
+        return _Masks(roi, keep == 0, edge, ring_roi, ring == 0)
+
+    def _max_gap_px(self, layout: Layout) -> float:
+        """Return the longest gap (px) the tracer may bridge: the longest tunnel, plus slack."""
+        pose = layout.pose
+        longest = 0.0
+        for comp in layout.board.tunnels:
+            assert comp.tunnel is not None
+            a, b = pose.mm_to_px(np.array(comp.tunnel.entrances, dtype=np.float64))
+            longest = max(longest, float(np.hypot(*(a - b))))
+        return max(40.0, longest + GAP_SLACK_PX)
+
+    def _resolve_color(self, img: U8Image, roi: tuple[int, int, int, int],
+                       exclude: npt.NDArray[np.bool_]) -> None:
+        """Name the cable's colour once per board, for ``color="auto"``.
+
+        The segmenter's own choice ("auto", with its strict shape filters) gives a mask; the
+        named colour class holding most of its pixels is used from then on, with the lenient
+        piece filters that keep the short pieces between components (with "auto" they would
+        let shadows and wood grain compete for the colour).
+        """
+        x0, y0, x1, y1 = roi
+        crop = np.ascontiguousarray(img[y0:y1, x0:x1])
+        mask = segment_cable(crop, "auto", exclude=exclude, max_cables=None)
+        if isinstance(mask, Failure) or not mask.any():
+            self._color = "auto"
+            return
+        hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(crop, 3), cv2.COLOR_BGR2HSV), np.uint8)
+        share = {c: float(color_mask(hsv, c)[mask].mean()) for c in CableColor}
+        self._color = max(share, key=lambda c: share[c]).value
+
+    def _segment(self, img: U8Image, roi: tuple[int, int, int, int],
+                 exclude: npt.NDArray[np.bool_], color: str | None = None
+                 ) -> npt.NDArray[np.bool_] | Failure:
+        """Return the cable mask (y1 - y0, x1 - x0) bool of the search window, or a Failure.
+
+        Args:
+            color: the colour to look for; default the one in use for this board.
+        """
+        x0, y0, x1, y1 = roi
+        crop = np.ascontiguousarray(img[y0:y1, x0:x1])
+        col = self._color if color is None else color
+        if col in _STRICT_COLORS:
+            return segment_cable(crop, col, exclude=exclude, max_cables=None)
+        # The components and tunnels cut the cable in pieces: keep short ones, the tracer
+        # joins them. (Not for white and grey: the board and its shadows are of those.)
+        return segment_cable(crop, col, exclude=exclude, max_cables=None,
+                             min_length_px=MIN_PIECE_FRACTION * min(img.shape[0], img.shape[1]),
+                             min_aspect=MIN_PIECE_ASPECT)
+
+    def _cable(self, img: U8Image, cache: _Cache, mask: npt.NDArray[np.bool_] | Failure | None
+               ) -> tuple[list[Centreline], npt.NDArray[np.bool_]] | Failure:
+        """Segment (unless ``mask`` is given) and trace the cable.
+
+        Returns:
+            The traced paths (full-frame px) and the window's cable mask.
+        """
+        x0, y0 = cache.masks.roi[0], cache.masks.roi[1]
+        if mask is None:
+            mask = self._segment(img, cache.masks.roi, cache.masks.exclude)
+        if isinstance(mask, Failure):
+            return mask
+        min_len = MIN_PIECE_FRACTION * min(img.shape[0], img.shape[1])
+        paths = trace_mask(mask, max_gap_px=cache.max_gap_px, min_length_px=min_len)
+        off = np.array([x0, y0], np.float64)
+        return [Centreline(p.points_px + off, None, p.length_px, None, p.confidence)
+                for p in paths], mask
+
+    def _off_board(self, img: U8Image, cache: _Cache) -> bool:
+        """Return whether a cable can be seen on the table around the board."""
+        m = cache.masks
+        return not isinstance(self._segment(img, m.ring_roi, m.ring, self.color), Failure)
+
+    # --- the frame ------------------------------------------------------------------------
+
+    def detect(self, image: Any) -> FrameDetection | Failure:
+        """Detect the board, its layout and the cable in one frame.
+
+        Args:
+            image: the decoded frame: (H, W[, 1|3|4]) uint8 / uint16 / float (see
+                ``check_image``).
+
+        Returns:
+            The detection, with the cable's ``points_mm`` in the board frame and per-stage
+            ``times_ms`` ("check", "board", "layout", "cable", "path", "total"), or a Failure
+            (bad image, NO_BOARD, LAYOUT_MISMATCH, NO_CABLE, AMBIGUOUS_CABLE,
+            CABLE_OFF_BOARD).
+        """
+        times: dict[str, float] = {}
+        t_all = t = time.perf_counter_ns()
+        img = check_image(image)
+        times["check"] = _ms(t)
+        if isinstance(img, Failure):
+            return img
+        t = time.perf_counter_ns()
+        tracked = None if self._cache is None else \
+            track_board_quad(img, self._cache.corners_px, STABLE_PX)
+        if tracked is not None:
+            pose: BoardPose | Failure = pose_from_corners(tracked, self.size_mm)
+        else:
+            quad = find_board_quad(img)
+            if isinstance(quad, Failure):
+                return quad
+            pose = self._pose(img, quad)
+        times["board"] = _ms(t)
+        if isinstance(pose, Failure):
+            return pose
+        t = time.perf_counter_ns()
+        got = self._layout(img, pose)
+        times["layout"] = _ms(t)
+        if isinstance(got, Failure):
+            return got
+        cache, mask = got
+        t = time.perf_counter_ns()
+        traced = self._cable(img, cache, mask)
+        times["cable"] = _ms(t)
+        if isinstance(traced, Failure):
+            if traced.reason is FailureReason.NO_CABLE and self._off_board(img, cache):
+                return Failure(FailureReason.CABLE_OFF_BOARD,
+                               "a cable is in view but not on or near the board")
+            return traced
+        paths, cable_mask = traced
+        if not paths:
+            return Failure(FailureReason.NO_CABLE, "the cable mask traced to no path")
+        t = time.perf_counter_ns()
+        res = self._pick(paths, cable_mask, cache)
+        times["path"] = _ms(t)
+        times["total"] = _ms(t_all)
+        if isinstance(res, Failure):
+            if res.reason is FailureReason.NO_CABLE and self._off_board(img, cache):
+                return Failure(FailureReason.CABLE_OFF_BOARD,
+                               "a cable is in view but not on or near the board")
+            return res
+        return FrameDetection(layout=cache.layout, cable=res, times_ms=times)
+
+    def _pick(self, paths: list[Centreline], mask: npt.NDArray[np.bool_],
+              cache: _Cache) -> Centreline | Failure:
+        """Assemble the traced pieces (``detection.assemble``), choose the cable, map to mm.
+
+        A piece end leaves the board when the cable mask reaches the searched board's edge
+        within ``LEAVE_MM`` of it.
+        """
+        layout = cache.layout
+        pose = layout.pose
+        size = (layout.board.width_mm, layout.board.height_mm)
+        x0, y0 = cache.masks.roi[0], cache.masks.roi[1]
+        touch = np.argwhere(mask & cache.masks.edge)[:, ::-1] + np.array([x0, y0], np.float64)
+        scale = _px_per_mm(pose, size)
+        pieces = []
+        for p in paths:
+            leaves = [False, False]
+            if len(touch):
+                for k, end in enumerate((p.points_px[0], p.points_px[-1])):
+                    d = np.hypot(*(touch - end).T).min()
+                    leaves[k] = bool(d <= LEAVE_MM * scale)
+            pieces.append(Piece(pose.px_to_mm(p.points_px), p.confidence, leaves))
+        tunnels = [c.tunnel.entrances for c in layout.board.components if c.tunnel is not None]
+        joined = [p for p in assemble(pieces, size, tunnels) if p.length >= MIN_CABLE_MM]
+        if not joined:
+            return Failure(FailureReason.NO_CABLE,
+                           f"only short cable-like pieces (< {MIN_CABLE_MM:g} mm) on the board")
+        best = joined[0]
+        if len(joined) > 1 and joined[1].length >= AMBIGUOUS_RATIO * best.length:
+            return Failure(FailureReason.AMBIGUOUS_CABLE,
+                           f"two comparable cables: {best.length:.0f} mm and "
+                           f"{joined[1].length:.0f} mm long")
+        mm = best.mm
+        px = pose.mm_to_px(mm)
+        length_px = float(np.hypot(*np.diff(px, axis=0).T).sum()) if len(px) > 1 else 0.0
+        return Centreline(points_px=px, points_mm=mm, length_px=length_px,
+                          length_mm=best.length, confidence=best.confidence)
+
+
+def _px_per_mm(pose: BoardPose, size: tuple[float, float]) -> float:
+    """Return the mean image scale over the board, px per mm."""
+    w, h = size
+    c = pose.corners_px
+    sides = np.hypot(*(c - np.roll(c, -1, axis=0)).T)
+    return float(sides.sum() / (2 * (w + h)))
+
+
+def _densify_px(pose: BoardPose, ring_mm: FloatArray, n: int = 8) -> FloatArray:
+    """Map a closed mm polygon (K, 2) to px with ``n`` points per side (lines stay lines under
+    a homography, but points behind the camera would not; dense sampling keeps the bbox sane).
+    """
+    pts = []
+    k = len(ring_mm)
+    for i in range(k):
+        a, b = ring_mm[i], ring_mm[(i + 1) % k]
+        for t in np.linspace(0, 1, n, endpoint=False):
+            pts.append(a + t * (b - a))
+    out: FloatArray = pose.mm_to_px(np.array(pts))
+    return out
