@@ -6,6 +6,7 @@ millimetres (x right, y up), ``*_px`` is image pixels (x = column, y = row).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -136,12 +137,19 @@ class Encoding:
     spans_mm: FloatArray
     path_mm: FloatArray
 
+    @functools.cached_property
+    def arc_mm(self) -> FloatArray:
+        """Return the (N,) float64 cumulative arc length of ``path_mm`` at each point, mm."""
+        p = self.path_mm
+        out: FloatArray = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+        return out
+
     def point_at(self, s_mm: float) -> XY:
         """Return the path point (x, y) mm at arc length ``s_mm`` (clamped to the path)."""
         p = self.path_mm
         if len(p) == 1:
             return (float(p[0, 0]), float(p[0, 1]))
-        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+        cum = self.arc_mm
         s = min(max(s_mm, 0.0), float(cum[-1]))
         return (float(np.interp(s, cum, p[:, 0])), float(np.interp(s, cum, p[:, 1])))
 
