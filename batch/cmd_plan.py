@@ -6,7 +6,8 @@ import argparse
 import json
 from typing import Any
 
-from batch.plans import action_text, load_configuration, plan_to_dict, sequence_text
+from batch.plans import action_text, load_configuration, plan_to_dict
+from batch.sinks import sequence_text
 from data.board import load_board
 from routing.graph import build_graph
 from routing.planner import plan

@@ -83,11 +83,6 @@ def plan_to_dict(plan: Plan) -> dict[str, Any]:
     }
 
 
-def sequence_text(seq: Sequence) -> str:
-    """Return a sequence as space-separated ids, as users type them."""
-    return " ".join(str(v) for v in seq)
-
-
 def action_text(plan: Plan, a: Action) -> str:
     """Return one line describing an action."""
     g = plan.matched_goal

@@ -117,17 +117,6 @@ def sequence_text(seq: Sequence | None) -> str | None:
     return None if seq is None else " ".join(str(v) for v in seq)
 
 
-def action_text(action: Action) -> str:
-    """Return one line for an action, e.g. ``"replace s3->g4 pick (10.0,20.0) place (...)"``.
-
-    ``s`` indexes the current sequence and ``g`` the matched goal (0-based); points are mm.
-    """
-    px, py = action.pick_mm
-    qx, qy = action.place_mm
-    return (f"{action.kind.value} s{action.i}->g{action.j} pick ({px:.1f},{py:.1f}) "
-            f"place ({qx:.1f},{qy:.1f})")
-
-
 def action_row(source: str, frame: int, action: Action, pose: BoardPose | None) -> Row:
     """Return an action's row of ``ACTIONS_SCHEMA``; pixel columns need the board ``pose``."""
     row: Row = {"source": source, "frame": frame, "step": action.step,

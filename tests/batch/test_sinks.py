@@ -19,7 +19,6 @@ from batch.sinks import (
     REPORT_SCHEMA,
     Manifest,
     action_row,
-    action_text,
     read_csv_table,
     sequence_text,
     write_atomic,
@@ -100,7 +99,6 @@ def test_action_rows_and_texts() -> None:
     assert (got["place_x_px"], got["place_y_px"]) == (66.0, 19.5)
     assert (got["fixed_before_x_mm"], got["fixed_after_x_mm"]) == (1.0, None)
     assert t.to_pylist()[1]["pick_x_px"] is None
-    assert action_text(ACTION) == "replace s3->g4 pick (10.0,20.0) place (30.5,40.2)"
     assert sequence_text((-1, 3, 5, -1)) == "-1 3 5 -1"
 
 

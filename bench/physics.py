@@ -1,4 +1,4 @@
-"""Measure the cable simulator's speed; prints one JSON object. ``python -m data.sim_bench``.
+"""Measure the cable simulator's speed; prints one JSON object. ``python bench/physics.py``.
 
 Seeded: random cables on nist-atb3 (300-500 mm), each moved by random pick-and-place
 actions (pick a random point of the cable, place it at a random board point), as the
@@ -8,9 +8,15 @@ closed-loop experiments do; plus the raw step rate of a 40-segment chain at rest
 from __future__ import annotations
 
 import json
+import os
+import sys
 import time
 
 import numpy as np
+
+# Run as a script, this folder comes first on sys.path: bench/batch.py would shadow the
+# batch package.
+sys.path[:] = [p for p in sys.path if os.path.abspath(p) != os.path.dirname(__file__)]
 
 from data.board import load_board
 from data.sim import CableSim
