@@ -198,3 +198,55 @@ def test_ros2_bag_frames_stream_into_the_report(tmp_path: Path) -> None:
     names = sorted(p.name for p in (out / "actions").glob("*.csv"))
     assert all(n.startswith("bag_") for n in names)
     assert sum(r["status"] == "ok" for r in rows) >= 2
+
+
+def test_dask_local_cluster_gives_the_same_report(images: Path, tmp_path: Path) -> None:
+    goal = str(_goal(tmp_path))
+    main(["run", str(images), "--goal", goal, "--out", str(tmp_path / "a"), "--workers", "1"])
+    status = main(["run", str(images), "--goal", goal, "--out", str(tmp_path / "d"),
+                   "--workers", "2", "--executor", "dask"])
+    assert status == 3  # the same bad files fail
+
+    def strip(rows: list[dict[str, object]]) -> list[dict[str, object]]:
+        return [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in rows]
+
+    assert strip(_report(tmp_path / "a")) == strip(_report(tmp_path / "d"))
+    info = json.loads((tmp_path / "d" / "run.json").read_text())
+    assert info["configuration"]["executor"] == "dask"
+
+
+def _robot(tmp_path: Path, board_xyz_mm: list[float]) -> str:
+    robot = json.loads((Path(__file__).parents[2] / "data" / "samples" / "robot.json")
+                       .read_text())
+    robot["board_pose"]["xyz_mm"] = board_xyz_mm
+    (tmp_path / "robot.json").write_text(json.dumps(robot))
+    return "robot.json"
+
+
+def test_robot_scripts_are_written_checked_or_refused(images: Path, tmp_path: Path) -> None:
+    from tests.batch.script_checker import check_script
+
+    goal = _goal(tmp_path, robot=_robot(tmp_path, [-190.0, 130.0, 0.0]))
+    out = tmp_path / "out"
+    main(["run", str(images), "--goal", str(goal), "--out", str(out), "--workers", "1"])
+    rows = _report(out)
+    planned = [r for r in rows if r["status"] in ("ok", "unreachable") and r["n_actions"]]
+    assert planned
+    for r in planned:
+        script = out / "urscript" / f"{r['name']}.script"
+        assert script.is_file() == (r["status"] == "ok")
+        if r["status"] == "ok":
+            caps = {"movel": (1.2, 0.25), "movej": (1.4, 1.05)}
+            assert check_script(script.read_text(), caps) == []
+
+    far = tmp_path / "far"
+    far.mkdir()
+    goal = _goal(far, robot=_robot(far, [2000.0, 2000.0, 0.0]))
+    out = tmp_path / "out_far"
+    assert main(["run", str(images), "--goal", str(goal), "--out", str(out),
+                 "--workers", "1"]) == 3
+    rows = _report(out)
+    assert {r["status"] for r in rows if r["n_actions"]} == {"unreachable"}
+    assert all("reach" in str(r["error"]) or "workspace" in str(r["error"])
+               for r in rows if r["status"] == "unreachable")
+    assert not (out / "urscript").exists() or not any((out / "urscript").iterdir())
