@@ -51,6 +51,8 @@ def images(tmp_path_factory: pytest.TempPathFactory) -> Path:
     good = (folder / "scene_00.jpg").read_bytes()
     (folder / "sub").mkdir()
     (folder / "sub" / "truncated.jpg").write_bytes(good[: len(good) // 3])
+    (folder / "broken.bag").write_bytes(b"")
+    (folder / "junk.mcap").write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
     return folder
 
 
@@ -66,9 +68,9 @@ def test_run_writes_a_row_per_frame_and_the_outputs(images: Path, tmp_path: Path
     rows = _report(out)
     by_name = {Path(str(r["source"])).name: r for r in rows}
     assert set(by_name) == {"scene_00.jpg", "scene_01.jpg", "scene_02.jpg", "notes.txt",
-                            "empty.png", "truncated.jpg"}
+                            "empty.png", "truncated.jpg", "broken.bag", "junk.mcap"}
     assert status == 3  # the bad files failed
-    for bad in ("notes.txt", "empty.png", "truncated.jpg"):
+    for bad in ("notes.txt", "empty.png", "truncated.jpg", "broken.bag", "junk.mcap"):
         assert by_name[bad]["status"] == "decode_error"
         assert by_name[bad]["error"]
     ok = [r for r in rows if r["status"] == "ok"]
@@ -83,7 +85,7 @@ def test_run_writes_a_row_per_frame_and_the_outputs(images: Path, tmp_path: Path
         assert r["goal_sequence"]
         assert (r["cost"] == 0) == bool(r["done"])
     info = json.loads((out / "run.json").read_text())
-    assert info["counts"]["frames"] == 6
+    assert info["counts"]["frames"] == 8
     assert "numpy" in info["versions"]
     assert "decode_error" in (out / "run.log").read_text()
     # The schema does not depend on the data.
@@ -97,13 +99,13 @@ def test_rerun_skips_done_frames_and_force_redoes_them(images: Path, tmp_path: P
     first = _report(out)
     main(["run", str(images), "--goal", goal, "--out", str(out), "--workers", "1"])
     info = json.loads((out / "run.json").read_text())
-    assert info["counts"]["skipped_already_done"] == 6
+    assert info["counts"]["skipped_already_done"] == 8
     strip = [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in first]
     assert [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in _report(out)] == strip
     main(["run", str(images), "--goal", goal, "--out", str(out), "--workers", "1", "--force"])
     info = json.loads((out / "run.json").read_text())
     assert info["counts"]["skipped_already_done"] == 0
-    assert len(_report(out)) == 6
+    assert len(_report(out)) == 8
 
 
 def test_two_workers_give_the_same_report(images: Path, tmp_path: Path) -> None:
