@@ -76,7 +76,7 @@ class FrameProcessor:
         self.out = Path(cfg.out_dir)
         self.goal: GoalSpec = load_goal(cfg.goal_file)
         g = self.goal
-        self.detector = Detector(g.board, size_mm=g.board_size_mm, color=g.color)
+        self.detector = self._new_detector()
         self.robot: RobotConfig | None = None
         if g.robot is not None:
             self.robot, _warnings = load_robot(g.robot)
@@ -86,6 +86,18 @@ class FrameProcessor:
         warm_up()  # compile or load the planner kernels before the first frame
         if g.board is not None:
             self.goal_for(build_graph(g.board))  # reject a bad goal before any frame
+
+    def _new_detector(self) -> Detector:
+        g = self.goal
+        return Detector(g.board, size_mm=g.board_size_mm, color=g.color)
+
+    def start_task(self) -> None:
+        """Forget what detection cached from earlier frames (board pose, layout, colour).
+
+        Called at the start of every task, so a frame's result depends only on the frames
+        before it in its own task, never on how tasks were spread over the workers.
+        """
+        self.detector = self._new_detector()
 
     def _trace_goal_image(self, path: Path) -> np.ndarray:
         import cv2

@@ -120,6 +120,7 @@ def _processor(cfg: RunConfig) -> FrameProcessor:
 def run_task(ctx: TaskContext, task: Task) -> list[tuple[Row, list[Row]]]:
     """Process a task's frames in this process; return (report row, action rows) per frame."""
     proc = _processor(ctx.cfg)
+    proc.start_task()
     out: list[tuple[Row, list[Row]]] = []
     for source in task.sources:
         for frame in _frames(ctx, source):

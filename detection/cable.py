@@ -52,12 +52,19 @@ _HUES: dict[CableColor, tuple[tuple[int, int], ...]] = {
 }
 _MIN_SAT = 90
 _MIN_VAL = 50
+#: The loose window (hysteresis): hue widened by this each side, lower saturation and value.
+_LOOSE_HUE = 6
+_LOOSE_SAT = 55
+_LOOSE_VAL = 30
+#: A piece is kept whatever its outline when its width is at most this times the width of
+#: the main cable (a curled end, a hook, a spiral: thin but neither long nor hollow).
+_EXTRA_WIDTH = 1.5
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
 
 
 @dataclass(frozen=True)
 class _Candidate:
-    name: str
+    cls: CableColor | tuple[int, int, int]
     mask: BoolArray
     score: float  # estimated length of the cable-like components, px
 
@@ -83,8 +90,14 @@ def parse_color(color: str) -> CableColor | tuple[int, int, int] | None:
         raise InputError(msg) from None
 
 
-def color_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int]) -> BoolArray:
-    """Return the (H, W) bool pixels of a (H, W, 3) uint8 OpenCV HSV image in a colour class."""
+def color_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int], *,
+               loose: bool = False) -> BoolArray:
+    """Return the (H, W) bool pixels of a (H, W, 3) uint8 OpenCV HSV image in a colour class.
+
+    ``loose`` widens the window (hue by ``_LOOSE_HUE`` each side, lower saturation and
+    value): shaded and glossy stretches of a cable, to be kept only where they touch the
+    strict mask (hysteresis).
+    """
     h = hsv[..., 0].astype(np.int16)
     s = hsv[..., 1].astype(np.int16)
     v = hsv[..., 2].astype(np.int16)
@@ -94,19 +107,32 @@ def color_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int]) -> Boo
         if s0 >= 60 and v0 >= 40:
             dh = np.abs(h - h0)
             dh = np.minimum(dh, 180 - dh)
-            out: BoolArray = (dh <= 10) & (s >= max(50, s0 // 2)) & (v >= max(30, v0 // 3))
-            return out
+            if loose:
+                out: BoolArray = (dh <= 10 + _LOOSE_HUE) & (s >= max(40, s0 // 3)) & \
+                    (v >= max(20, v0 // 5))
+                return out
+            strict: BoolArray = (dh <= 10) & (s >= max(50, s0 // 2)) & (v >= max(30, v0 // 3))
+            return strict
         return (np.abs(v - v0) <= 50) & (s <= 70)
     if color is CableColor.BLACK:
-        return v < 60
+        return v < (85 if loose else 60)
     if color is CableColor.WHITE:
         return (s < 40) & (v > 190)
     if color is CableColor.GREY:
         return (s < 40) & (v >= 80) & (v <= 190)
-    sat = (s >= _MIN_SAT) & (v >= _MIN_VAL)
+    if loose:
+        sat = (s >= _LOOSE_SAT) & (v >= _LOOSE_VAL)
+        grow = _LOOSE_HUE
+    else:
+        sat = (s >= _MIN_SAT) & (v >= _MIN_VAL)
+        grow = 0
     hue = np.zeros(h.shape, np.bool_)
     for lo, hi in _HUES[color]:
-        hue |= (h >= lo) & (h < hi)
+        hue |= (h >= lo - grow) & (h < hi + grow)
+        if lo - grow < 0:  # the window wraps around hue 0
+            hue |= h >= 180 + lo - grow
+        if hi + grow > 180:
+            hue |= h < hi + grow - 180
     return sat & hue
 
 
@@ -123,7 +149,8 @@ def _clean(mask: BoolArray, min_area_px: int) -> BoolArray:
 
 
 def _cable_like(
-    mask: BoolArray, min_length_px: float, min_aspect: float, max_width_px: float
+    mask: BoolArray, min_length_px: float, min_aspect: float, max_width_px: float,
+    extra_aspect: float | None = None,
 ) -> tuple[BoolArray, float]:
     """Keep the elongated components of a mask; return them and their estimated total length.
 
@@ -132,6 +159,11 @@ def _cable_like(
     ``max_width_px``), long (length / width at least ``min_aspect``) and not a filled blob: its
     convex hull is much larger than itself (a curved cable) or its rotated bounding box is
     long and narrow (a straight one). A board with holes passes the first tests, not the last.
+
+    Once a cable-like component is found, any other component at most ``_EXTRA_WIDTH`` times
+    as wide as the longest one, at least ``min_length_px`` long and with length / width at
+    least ``extra_aspect`` (default ``min_aspect``) is kept too, whatever its outline: a
+    curled end beyond a tunnel (a hook, a spiral) is thin but neither hollow nor straight.
     """
     m = mask.astype(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
@@ -139,12 +171,14 @@ def _cable_like(
         return np.zeros(mask.shape, np.bool_), 0.0
     dt = cv2.distanceTransform(m, cv2.DIST_L2, 3)
     keep = np.zeros(n, np.bool_)
-    total = 0.0
+    widths = np.zeros(n)
+    lengths = np.zeros(n)
     for k in range(1, n):
         x, y, bw, bh, area = (int(v) for v in stats[k])
         sub = labels[y : y + bh, x : x + bw] == k
         width = 2.0 * max(1.0, float(np.percentile(dt[y : y + bh, x : x + bw][sub], 95)))
         length = area / width
+        widths[k], lengths[k] = width, length
         if width > max_width_px or length < min_length_px or length / width < min_aspect:
             continue
         pts = np.argwhere(sub)[:, ::-1].astype(np.float32)
@@ -153,9 +187,57 @@ def _cable_like(
         rect_aspect = max(rw, rh) / max(1.0, min(rw, rh))
         if hull_ratio >= 2.0 or rect_aspect >= min_aspect:
             keep[k] = True
-            total += length
+    if keep.any():
+        ref = widths[int(np.argmax(np.where(keep, lengths, -1.0)))]
+        lo_aspect = min_aspect if extra_aspect is None else extra_aspect
+        keep |= (widths <= min(max_width_px, _EXTRA_WIDTH * ref)) & \
+            (lengths >= min_length_px) & (lengths >= lo_aspect * widths)
+        keep[0] = False
     out: BoolArray = keep[labels]
-    return out, total
+    return out, float(lengths[keep].sum())
+
+
+def _grow(strict: BoolArray, loose: BoolArray) -> BoolArray:
+    """Return ``strict`` plus the connected pieces of ``loose`` that touch it (hysteresis)."""
+    n, labels = cv2.connectedComponents((loose | strict).astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return strict
+    hit = np.zeros(n, np.bool_)
+    hit[np.unique(labels[strict])] = True
+    hit[0] = False
+    out: BoolArray = hit[labels] | strict
+    return out
+
+
+def contrast_mask(image_bgr: UInt8Array, exclude: BoolArray | None = None, *,
+                  min_contrast: float = 0.13, cell_px: int = 4) -> BoolArray:
+    """Return the (H, W) bool pixels that stand out of the board's own appearance.
+
+    For a white, grey or black cable on a light board a colour class does not separate the
+    two: the cable is told by its shading (a lit side, a dark side) and its cast shadow. The
+    background is the board's grey level, median-filtered at 1 / ``cell_px`` scale over a
+    window wider than a cable and its shadow (the excluded pixels set to the board's median
+    first); a pixel differing from it by more than ``min_contrast`` of it is kept.
+
+    Args:
+        image_bgr: (H, W, 3) uint8 BGR.
+        exclude: (H, W) bool, pixels that are not the board (off the board, components).
+    """
+    grey = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
+    hgt, wid = grey.shape
+    fill = grey.copy()
+    if exclude is not None and exclude.any() and not exclude.all():
+        fill[exclude] = np.uint8(np.median(grey[~exclude]))
+    small = cv2.resize(fill, (max(1, wid // cell_px), max(1, hgt // cell_px)),
+                       interpolation=cv2.INTER_AREA)
+    k = max(3, (int(0.06 * min(hgt, wid)) // cell_px) | 1)
+    bg_small = cv2.medianBlur(small, min(k, 255))
+    bg = cv2.resize(bg_small, (wid, hgt), interpolation=cv2.INTER_LINEAR).astype(np.int16)
+    diff = np.abs(grey.astype(np.int16) - bg)
+    out: BoolArray = diff > np.maximum(12, (min_contrast * bg).astype(np.int16))
+    if exclude is not None:
+        out &= ~exclude
+    return out
 
 
 def segment_cable(
@@ -167,8 +249,17 @@ def segment_cable(
     min_length_px: float | None = None,
     min_aspect: float = 6.0,
     max_width_frac: float = 0.08,
+    extra_aspect: float | None = None,
+    contrast: bool = False,
+    count_paths: bool = True,
 ) -> BoolArray | Failure:
     """Return the (H, W) bool mask of the cable of a colour in a (H, W, 3) uint8 BGR image.
+
+    The colour class's pixels (``color_mask``) are cleaned and filtered by shape
+    (``_cable_like``); the loose window's pieces touching what is kept are added
+    (hysteresis: shaded and glossy stretches). ``contrast=True`` takes the pixels that stand
+    out of the background (``contrast_mask``) instead of a colour class: for a white, grey or
+    black cable on a light board.
 
     Args:
         color: a ``CableColor`` name, ``"#rrggbb"``, or ``"auto"`` (the most cable-like
@@ -179,6 +270,11 @@ def segment_cable(
         min_length_px: the shortest cable, px (default 10 % of the image's smaller side).
         min_aspect: the least length / width of a cable component.
         max_width_frac: the widest cable, as a fraction of the image's smaller side.
+        extra_aspect: the least length / width of the pieces kept by width alone
+            (default ``min_aspect``).
+        contrast: segment by contrast to the background, not by colour.
+        count_paths: with ``max_cables``, also trace the mask and count the long paths (a
+            second 10-20 ms); False checks the colour classes only.
 
     Returns:
         The mask, or a Failure: NO_CABLE when nothing cable-like is there, AMBIGUOUS_CABLE.
@@ -195,18 +291,26 @@ def segment_cable(
     min_len = 0.1 * min(hgt, wid) if min_length_px is None else min_length_px
     min_area = max(15, int(2e-5 * hgt * wid))
     max_width = max_width_frac * min(hgt, wid)
-    hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
     drop = np.zeros((hgt, wid), np.bool_) if exclude is None else np.asarray(exclude, np.bool_)
+    if contrast:
+        raw = contrast_mask(img, drop)
+        m, score = _cable_like(_clean(raw, min_area), min_len, min_aspect, max_width,
+                               extra_aspect)
+        if score <= 0:
+            return Failure(FailureReason.NO_CABLE, f"no cable-like region of {color!r} "
+                                                   "standing out of the background")
+        return m
+    hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
 
     classes: list[CableColor | tuple[int, int, int]]
     classes = list(CableColor) if target is None else [target]
     cands = []
     for cls in classes:
         raw = color_mask(hsv, cls) & ~drop
-        m, score = _cable_like(_clean(raw, min_area), min_len, min_aspect, max_width)
+        m, score = _cable_like(_clean(raw, min_area), min_len, min_aspect, max_width,
+                               extra_aspect)
         if score > 0:
-            name = cls.value if isinstance(cls, CableColor) else str(color)
-            cands.append(_Candidate(name, m, score))
+            cands.append(_Candidate(cls, m, score))
     if not cands:
         what = "any colour" if target is None else repr(color)
         return Failure(FailureReason.NO_CABLE, f"no cable-like region of {what}")
@@ -214,17 +318,28 @@ def segment_cable(
     best = cands[0]
     if max_cables == 1 and len(cands) > 1 and cands[1].score >= 0.5 * best.score:
         return Failure(FailureReason.AMBIGUOUS_CABLE,
-                       f"two cable-like colours: {best.name} and {cands[1].name}")
-    if max_cables is not None:
+                       f"two cable-like colours: {_name(best.cls)} and {_name(cands[1].cls)}")
+    mask = best.mask
+    if best.cls not in (CableColor.WHITE, CableColor.GREY):  # the board is of those
+        loose = _clean(color_mask(hsv, best.cls, loose=True) & ~drop, min_area)
+        mask = _grow(mask, loose)
+    if max_cables is not None and count_paths:
         # A gap (the cable under a component) is likelier than a second cable: bridge wide.
-        paths = trace_mask(best.mask, max_gap_px=max(40.0, 0.15 * min(hgt, wid)))
+        paths = trace_mask(mask, max_gap_px=max(40.0, 0.15 * min(hgt, wid)))
         if paths:
             long_ones = [p for p in paths if p.length_px >= 0.25 * paths[0].length_px]
             if len(long_ones) > max_cables:
                 return Failure(FailureReason.AMBIGUOUS_CABLE,
-                               f"{len(long_ones)} cables of colour {best.name}, "
+                               f"{len(long_ones)} cables of colour {_name(best.cls)}, "
                                f"expected at most {max_cables}")
-    return best.mask
+    return mask
+
+
+def _name(cls: CableColor | tuple[int, int, int]) -> str:
+    if isinstance(cls, CableColor):
+        return cls.value
+    b, g, r = cls
+    return f"#{r:02x}{g:02x}{b:02x}"
 
 
 def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:

@@ -66,7 +66,13 @@ MIN_PIECE_FRACTION = 0.02
 #: ... and the least length / width of a piece (short pieces between components are stubby).
 MIN_PIECE_ASPECT = 1.2
 #: Colours segmented with the segmenter's own strict shape filters.
-_STRICT_COLORS = frozenset({"auto", "white", "grey", "gray"})
+_STRICT_COLORS = frozenset({"auto"})
+#: Colours told on the board by their contrast to the board's own appearance (a colour
+#: class cannot separate them from a light board and its shadows).
+_CONTRAST_COLORS = frozenset({"white", "grey", "gray"})
+#: ... their pieces kept by width alone need this least length / width (a component's cast
+#: shadow is as wide as a cable with its shadow, but stubbier).
+CONTRAST_EXTRA_ASPECT = 2.5
 #: Extra pixels allowed on top of the longest tunnel when bridging gaps in the trace.
 GAP_SLACK_PX = 25.0
 
@@ -138,6 +144,8 @@ class Detector:
         self._template: BoardTemplate | None = make_template(board) if board is not None \
             else None
         self._cache: _Cache | None = None
+        #: AMBIGUOUS_CABLE when "auto" found two cable-like colours on the board's first frame
+        self._ambiguous: Failure | None = None
 
     @property
     def detections(self) -> tuple[BoardPose, tuple[DetectedShape, ...]] | None:
@@ -267,32 +275,43 @@ class Detector:
         """
         x0, y0, x1, y1 = roi
         crop = np.ascontiguousarray(img[y0:y1, x0:x1])
-        mask = segment_cable(crop, "auto", exclude=exclude, max_cables=None)
+        mask = segment_cable(crop, "auto", exclude=exclude, max_cables=1, count_paths=False)
+        self._ambiguous = mask if isinstance(mask, Failure) and \
+            mask.reason is FailureReason.AMBIGUOUS_CABLE else None
         if isinstance(mask, Failure) or not mask.any():
-            self._color = "auto"
+            # no colour class is cable-like: look for a neutral cable by its contrast
+            self._color = "auto" if self._ambiguous is not None else CableColor.WHITE.value
             return
         hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(crop, 3), cv2.COLOR_BGR2HSV), np.uint8)
         share = {c: float(color_mask(hsv, c)[mask].mean()) for c in CableColor}
         self._color = max(share, key=lambda c: share[c]).value
 
     def _segment(self, img: U8Image, roi: tuple[int, int, int, int],
-                 exclude: npt.NDArray[np.bool_], color: str | None = None
-                 ) -> npt.NDArray[np.bool_] | Failure:
+                 exclude: npt.NDArray[np.bool_], color: str | None = None, *,
+                 on_board: bool = True) -> npt.NDArray[np.bool_] | Failure:
         """Return the cable mask (y1 - y0, x1 - x0) bool of the search window, or a Failure.
 
         Args:
             color: the colour to look for; default the one in use for this board.
+            on_board: the window is the board (white and grey are told by contrast to it);
+                False for the table around it (by colour class, strict shape filters).
         """
         x0, y0, x1, y1 = roi
         crop = np.ascontiguousarray(img[y0:y1, x0:x1])
         col = self._color if color is None else color
-        if col in _STRICT_COLORS:
+        min_piece = MIN_PIECE_FRACTION * min(img.shape[0], img.shape[1])
+        if col in _CONTRAST_COLORS and on_board:
+            # Long pieces by the segmenter's own aspect; shorter ones of the same width
+            # (between components, a curled end) when not stubby.
+            return segment_cable(crop, col, exclude=exclude, max_cables=None,
+                                 min_length_px=min_piece, contrast=True,
+                                 extra_aspect=CONTRAST_EXTRA_ASPECT)
+        if col in _STRICT_COLORS or col in _CONTRAST_COLORS:
             return segment_cable(crop, col, exclude=exclude, max_cables=None)
         # The components and tunnels cut the cable in pieces: keep short ones, the tracer
-        # joins them. (Not for white and grey: the board and its shadows are of those.)
+        # joins them.
         return segment_cable(crop, col, exclude=exclude, max_cables=None,
-                             min_length_px=MIN_PIECE_FRACTION * min(img.shape[0], img.shape[1]),
-                             min_aspect=MIN_PIECE_ASPECT)
+                             min_length_px=min_piece, min_aspect=MIN_PIECE_ASPECT)
 
     def _cable(self, img: U8Image, cache: _Cache, mask: npt.NDArray[np.bool_] | Failure | None
                ) -> tuple[list[Centreline], npt.NDArray[np.bool_]] | Failure:
@@ -315,7 +334,8 @@ class Detector:
     def _off_board(self, img: U8Image, cache: _Cache) -> bool:
         """Return whether a cable can be seen on the table around the board."""
         m = cache.masks
-        return not isinstance(self._segment(img, m.ring_roi, m.ring, self.color), Failure)
+        return not isinstance(self._segment(img, m.ring_roi, m.ring, self.color,
+                                            on_board=False), Failure)
 
     # --- the frame ------------------------------------------------------------------------
 
@@ -357,6 +377,8 @@ class Detector:
         if isinstance(got, Failure):
             return got
         cache, mask = got
+        if self._ambiguous is not None:
+            return self._ambiguous
         t = time.perf_counter_ns()
         traced = self._cable(img, cache, mask)
         times["cable"] = _ms(t)

@@ -252,3 +252,13 @@ def test_robot_scripts_are_written_checked_or_refused(images: Path, tmp_path: Pa
     assert all("reach" in str(r["error"]) or "workspace" in str(r["error"])
                for r in rows if r["status"] == "unreachable")
     assert not (out / "urscript").exists() or not any((out / "urscript").iterdir())
+
+
+def test_fail_fast_stops_at_the_first_failed_frame(images: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    assert main(["run", str(images), "--goal", str(_goal(tmp_path)), "--out", str(out),
+                 "--workers", "1", "--fail-fast"]) == 3
+    rows = _report(out)
+    assert 1 <= len(rows) < 8  # the report holds what was done before the stop
+    assert any(r["status"] != "ok" for r in rows)
+    assert "fail-fast" in (out / "run.log").read_text()
