@@ -314,11 +314,14 @@ def segment_cable(
     if not cands:
         what = "any colour" if target is None else repr(color)
         return Failure(FailureReason.NO_CABLE, f"no cable-like region of {what}")
-    cands.sort(key=lambda c: -c.score)
+    # Grey is where shadows and component edges fall: it is the cable only when no colour
+    # comes within half its score, and it never makes another colour's cable ambiguous.
+    cands.sort(key=lambda c: -c.score * (0.5 if c.cls is CableColor.GREY else 1.0))
     best = cands[0]
-    if max_cables == 1 and len(cands) > 1 and cands[1].score >= 0.5 * best.score:
+    rivals = [c for c in cands[1:] if c.cls is not CableColor.GREY]
+    if max_cables == 1 and rivals and rivals[0].score >= 0.5 * best.score:
         return Failure(FailureReason.AMBIGUOUS_CABLE,
-                       f"two cable-like colours: {_name(best.cls)} and {_name(cands[1].cls)}")
+                       f"two cable-like colours: {_name(best.cls)} and {_name(rivals[0].cls)}")
     mask = best.mask
     if best.cls not in (CableColor.WHITE, CableColor.GREY):  # the board is of those
         loose = _clean(color_mask(hsv, best.cls, loose=True) & ~drop, min_area)

@@ -127,3 +127,74 @@ def test_colour_names() -> None:
         parse_color("mauve")
     with pytest.raises(InputError, match="shape"):
         segment_cable(np.zeros((10, 10), np.uint8), "red")
+
+
+def white_board(seed: int = 5) -> npt.NDArray[np.uint8]:
+    """A light near-white board with a soft light gradient and dark holes."""
+    rng = np.random.default_rng(seed)
+    ramp = np.linspace(0.0, 30.0, 640)[None, :, None]
+    img = np.full((480, 640, 3), (215, 218, 222), np.float64) - ramp
+    img = img + rng.normal(0, 4, img.shape)
+    out = np.clip(img, 0, 255).astype(np.uint8)
+    for x in range(40, 640, 80):
+        for y in range(40, 480, 80):
+            cv2.circle(out, (x, y), 3, (70, 70, 70), -1)
+    return out
+
+
+def draw_shaded(img: npt.NDArray[np.uint8], c: FloatArray, bgr: tuple[int, int, int],
+                width: int = 11) -> npt.NDArray[np.bool_]:
+    """Draw a cylinder-shaded cable with a cast shadow, as a light cable on a light board."""
+    pts = np.round(c).astype(np.int32)
+    cv2.polylines(img, [pts + np.int32(4)], False, (120, 120, 120), width, cv2.LINE_AA)  # shadow
+    dark = tuple(int(0.6 * v) for v in bgr)
+    cv2.polylines(img, [pts], False, dark, width, cv2.LINE_AA)  # the shaded side
+    cv2.polylines(img, [pts - np.int32(1)], False, bgr, max(1, width // 2), cv2.LINE_AA)  # lit top
+    truth = np.zeros(img.shape[:2], np.uint8)
+    cv2.polylines(truth, [pts], False, 1, width)
+    return truth > 0
+
+
+def test_white_cable_on_white_board_by_contrast() -> None:
+    img = white_board()
+    truth = draw_shaded(img, curve(), (240, 240, 238))
+    by_colour = segment_cable(img, "white")
+    assert isinstance(by_colour, Failure)  # the board is white too
+    mask = segment_cable(img, "white", contrast=True)
+    assert not isinstance(mask, Failure), mask
+    assert (mask & truth).sum() / truth.sum() > 0.7  # the cable (with its shadow) is found
+    assert mask.sum() < 2.5 * truth.sum()  # not the board
+    assert isinstance(segment_cable(white_board(), "white", contrast=True), Failure)
+
+
+def test_curled_end_is_kept() -> None:
+    img = board()
+    truth = draw(img, curve(), RED)
+    t = np.linspace(0.0, 4.0 * np.pi, 400)
+    r = 12.0 + 2.6 * t  # a tight spiral of the cable's own width, cut off by a component
+    spiral = np.stack([560 + r * np.cos(t), 100 + r * np.sin(t)], axis=1)
+    curl = draw(img, spiral, RED)
+    strict = segment_cable(img, "red", min_length_px=20, min_aspect=1.2, max_cables=None)
+    assert not isinstance(strict, Failure)
+    assert (strict & curl).sum() / curl.sum() > 0.8
+    assert (strict & truth).sum() / truth.sum() > 0.9
+
+
+def test_shaded_stretch_grows_from_the_cable() -> None:
+    img = board()
+    truth = draw(img, curve(), RED)
+    shaded = truth.copy()
+    shaded[:, :260] = False
+    img[shaded] = (30, 30, 95)  # dark red: below the strict saturation / value window
+    mask = segment_cable(img, "red")
+    assert not isinstance(mask, Failure)
+    assert (mask & shaded).sum() / shaded.sum() > 0.8
+
+
+def test_two_colours_checked_without_tracing() -> None:
+    img = board()
+    draw(img, curve(0.0, 170), RED)
+    draw(img, curve(0.5, 320), BLUE)
+    out = segment_cable(img, "auto", count_paths=False)
+    assert isinstance(out, Failure)
+    assert out.reason is FailureReason.AMBIGUOUS_CABLE
