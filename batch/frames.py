@@ -126,6 +126,8 @@ class FrameProcessor:
                 goal = validate_sequence(graph, self.goal.sequence)
             except ValueError as err:
                 raise GoalError(f"{self.goal.source}: $.goal.sequence: {err}") from err
+        if len(self._goal_cache) >= 8:  # "detect" boards differ per frame: keep a few
+            self._goal_cache.pop(next(iter(self._goal_cache)))
         self._goal_cache[id(graph)] = (graph, goal)
         return goal
 

@@ -2,7 +2,8 @@
 
 Speed: ``--frames`` photo-like 1280x720 scenes of the built-in board (data.synth, fixed
 seed) run through ``batch run`` with 1 and then 2 workers, wall time including start-up.
-Memory: ROS2 (mcap) bags of ``--bag-frames`` CompressedImage frames each run through
+Memory: ROS2 (mcap) bags of ``--bag-frames`` CompressedImage frames (12 scenes, each held for
+100 frames, as a camera that moves now and then) each run through
 ``batch run --workers 1`` in a child process; its peak resident set size is read from
 ``wait4``. Target: the 10,000-frame bag peaks less than 50 MB above the 1,000-frame one.
 Prints JSON.
@@ -66,8 +67,9 @@ def _write_bag(path: Path, n: int, size: tuple[int, int], seed: int) -> None:
         for k in range(n):
             t_ns = 10**18 + k * 33_333_333
             stamp = time_t(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+            # A camera that moves now and then: the scene changes every 100 frames.
             msg = msg_t(header=header_t(stamp=stamp, frame_id="cam"), format="jpeg",
-                        data=jpegs[k % len(jpegs)])
+                        data=jpegs[(k // 100) % len(jpegs)])
             writer.write(conn, t_ns, ts.serialize_cdr(msg, msg_t.__msgtype__))
 
 
