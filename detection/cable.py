@@ -59,6 +59,8 @@ _LOOSE_VAL = 30
 #: A piece is kept whatever its outline when its width is at most this times the width of
 #: the main cable (a curled end, a hook, a spiral: thin but neither long nor hollow).
 _EXTRA_WIDTH = 1.5
+#: The loose window is looked at in the strict mask's bounding box grown by this (px).
+_GROW_MARGIN_PX = 64
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
 
 
@@ -324,8 +326,15 @@ def segment_cable(
                        f"two cable-like colours: {_name(best.cls)} and {_name(rivals[0].cls)}")
     mask = best.mask
     if best.cls not in (CableColor.WHITE, CableColor.GREY):  # the board is of those
-        loose = _clean(color_mask(hsv, best.cls, loose=True) & ~drop, min_area)
-        mask = _grow(mask, loose)
+        # Hysteresis in the strict mask's bounding box grown by _GROW_MARGIN_PX only: the
+        # loose window's pieces are kept where they touch it (a few px beyond it at most).
+        bx, by, bw, bh = cv2.boundingRect(mask.astype(np.uint8))
+        gx0, gy0 = max(0, bx - _GROW_MARGIN_PX), max(0, by - _GROW_MARGIN_PX)
+        gx1, gy1 = min(wid, bx + bw + _GROW_MARGIN_PX), min(hgt, by + bh + _GROW_MARGIN_PX)
+        win = (slice(gy0, gy1), slice(gx0, gx1))
+        loose = _clean(color_mask(hsv[win], best.cls, loose=True) & ~drop[win], min_area)
+        mask = mask.copy()
+        mask[win] = _grow(mask[win], loose)
     if max_cables is not None and count_paths:
         # A gap (the cable under a component) is likelier than a second cable: bridge wide.
         paths = trace_mask(mask, max_gap_px=max(40.0, 0.15 * min(hgt, wid)))

@@ -53,6 +53,10 @@ EDGE_INSET_MM = 1.5
 #: A path end leaves the board when the cable mask reaches the board's edge within this
 #: distance (mm) of it.
 LEAVE_MM = 10.0
+#: ... and its traced end is at most this far (mm) inside the board edge (the skeleton of a
+#: cable cut by the searched edge ends about half a cable width inside it; one that ends
+#: near the edge, or runs along it, ends further in).
+LEAVE_EDGE_MM = 3.2
 #: Width (px) of the band along the inset board edge that tells a cable leaving the board.
 EDGE_BAND_PX = 3
 #: A cable seen only between these distances (mm) outside the board is CABLE_OFF_BOARD.
@@ -406,7 +410,7 @@ class Detector:
         """Assemble the traced pieces (``detection.assemble``), choose the cable, map to mm.
 
         A piece end leaves the board when the cable mask reaches the searched board's edge
-        within ``LEAVE_MM`` of it.
+        within ``LEAVE_MM`` of it and the traced end is within ``LEAVE_EDGE_MM`` of the edge.
         """
         layout = cache.layout
         pose = layout.pose
@@ -421,7 +425,12 @@ class Detector:
                 for k, end in enumerate((p.points_px[0], p.points_px[-1])):
                     d = np.hypot(*(touch - end).T).min()
                     leaves[k] = bool(d <= LEAVE_MM * scale)
-            pieces.append(Piece(pose.px_to_mm(p.points_px), p.confidence, leaves))
+            mm = pose.px_to_mm(p.points_px)
+            for k in (0, 1):
+                end_mm = mm[0] if k == 0 else mm[-1]
+                edge_mm = min(end_mm[0], size[0] - end_mm[0], end_mm[1], size[1] - end_mm[1])
+                leaves[k] = leaves[k] and float(edge_mm) <= LEAVE_EDGE_MM
+            pieces.append(Piece(mm, p.confidence, leaves))
         tunnels = [c.tunnel.entrances for c in layout.board.components if c.tunnel is not None]
         joined = [p for p in assemble(pieces, size, tunnels) if p.length >= MIN_CABLE_MM]
         if not joined:

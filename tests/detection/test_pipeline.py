@@ -96,3 +96,24 @@ def test_bad_arguments(board: BoardSpec) -> None:
         Detector(board, color="plaid")
     with pytest.raises(InputError, match="size_mm"):
         Detector(None, size_mm=(0.0, 10.0))
+
+
+def _off_board(p: np.ndarray, size: float = 380.0) -> bool:
+    return not bool(((p >= 0) & (p <= size)).all())
+
+
+def test_ends_leave_the_board_as_the_cable_does(board: BoardSpec, scenes: list[Scene]) -> None:
+    # Each end of the detected path is outside the board exactly when the true cable's
+    # nearest end is: a cable ending near the edge is not continued outside, one leaving is.
+    seen = set()
+    for scene in scenes:
+        res = Detector(board, color=scene.color).detect(scene.image)
+        assert isinstance(res, FrameDetection), res
+        mm = res.cable.points_mm
+        assert mm is not None
+        t0, t1 = scene.path_mm[0], scene.path_mm[-1]
+        for end in (mm[0], mm[-1]):
+            near = t0 if np.hypot(*(end - t0)) < np.hypot(*(end - t1)) else t1
+            assert _off_board(end) == _off_board(near), (end, near)
+            seen.add(_off_board(near))
+    assert seen == {True, False}  # both kinds of end were checked
