@@ -7,7 +7,6 @@ for a frame: every failure becomes the frame's report row.
 
 from __future__ import annotations
 
-import logging
 import re
 import time
 import traceback
@@ -39,7 +38,8 @@ from routing.graph import build_graph
 from routing.levenshtein import warm_up
 from routing.planner import plan
 
-log = logging.getLogger("batch")
+#: The row key of a frame's traceback (not a report column: the run logs and drops it).
+TRACEBACK_KEY = "_traceback"
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
@@ -132,21 +132,21 @@ class FrameProcessor:
         return goal
 
     def process(self, frame: Frame, name: str) -> tuple[Row, list[Row]]:
-        """Return the frame's report row and action rows; write its per-frame files."""
+        """Return the frame's report row and action rows; write its per-frame files.
+
+        A bug in a frame does not end the batch: the row gets status ``error`` and the
+        traceback under ``TRACEBACK_KEY``, which the run logs (workers do not log).
+        """
         t0 = time.perf_counter_ns()
         row: Row = {"source": frame.source, "frame": frame.index,
                     "timestamp_ns": frame.timestamp_ns, "name": name}
         try:
             actions = self._process(frame, name, row)
-        except Exception as err:  # a bug must not end the batch: the frame gets the row
-            log.error("%s frame %d: %s\n%s", frame.source, frame.index, err,
-                      traceback.format_exc())
+        except Exception as err:
             row.update(status=FailureReason.ERROR.value, error=f"{type(err).__name__}: {err}")
+            row[TRACEBACK_KEY] = traceback.format_exc()
             actions = []
         row["total_ms"] = (time.perf_counter_ns() - t0) / 1e6
-        if row["status"] != "ok":
-            log.warning("%s frame %d: %s: %s", frame.source, frame.index, row["status"],
-                        row.get("error"))
         return row, actions
 
     def _process(self, frame: Frame, name: str, row: Row) -> list[Row]:

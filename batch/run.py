@@ -25,7 +25,7 @@ from typing import Any
 
 from batch.bags import split_bag
 from batch.camera import CameraCalibration, load_camera_file
-from batch.frames import FrameProcessor, RunConfig, frame_name
+from batch.frames import TRACEBACK_KEY, FrameProcessor, RunConfig, frame_name
 from batch.html_report import write_html_report
 from batch.inputs import Source, SourceKind, iter_source_frames, list_sources
 from batch.sinks import Manifest, Row, write_atomic
@@ -34,7 +34,7 @@ from data.errors import InputError
 log = logging.getLogger("batch")
 
 #: Image files per task and bag frames per task.
-IMAGES_PER_TASK = 4
+IMAGES_PER_TASK = 2
 BAG_FRAMES_PER_TASK = 50
 
 EXIT_OK, EXIT_SOME_FAILED = 0, 3
@@ -244,6 +244,10 @@ def _run(opts: RunOptions, out: Path, t0: float) -> RunSummary:
         def collect(results: list[tuple[Row, list[Row]]]) -> bool:
             n_bad = 0
             for row, actions in results:
+                tb = row.pop(TRACEBACK_KEY, None)
+                if row["status"] != "ok":
+                    log.warning("%s frame %d: %s: %s%s", row["source"], row["frame"],
+                                row["status"], row.get("error"), f"\n{tb}" if tb else "")
                 manifest.append(row, actions)
                 n_bad += row["status"] != "ok"
             progress.update(len(results) - n_bad, n_bad)

@@ -8,7 +8,7 @@ Memory: ROS2 (mcap) bags of ``--bag-frames`` CompressedImage frames (12 scenes, 
 ``wait4``. Target: the 10,000-frame bag peaks less than 50 MB above the 1,000-frame one.
 Prints JSON.
 
-    python bench/batch.py [--frames 60] [--bag-frames 1000,10000] [--bag-size 640x360]
+    python bench/batch.py [--frames 200] [--bag-frames 1000,10000] [--bag-size 640x360]
 """
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ def _peak_rss_mb(bag: Path, out: Path) -> dict[str, Any]:
 def main() -> None:
     """Run the benchmark and print JSON."""
     ap = argparse.ArgumentParser()
-    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--bag-frames", default="1000,10000")
     ap.add_argument("--bag-size", default="640x360")
     ap.add_argument("--seed", type=int, default=0)
