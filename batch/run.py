@@ -23,7 +23,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from batch.bags import split_bag
+from batch.bags import bag_info, split_bag
 from batch.camera import CameraCalibration, load_camera_file
 from batch.frames import TRACEBACK_KEY, FrameProcessor, RunConfig, frame_name
 from batch.html_report import write_html_report
@@ -170,6 +170,23 @@ def _tasks(sources: list[Source], topic: str | None, done: set[tuple[str, int]])
     return tasks
 
 
+def _check_topics(sources: list[Source]) -> None:
+    """Refuse, before any frame, a bag with several image topics when none was chosen.
+
+    Raises:
+        InputError: naming the bag and listing its image topics.
+    """
+    for s in sources:
+        if s.kind is not SourceKind.BAG:
+            continue
+        try:
+            info = bag_info(s.path)
+        except InputError:
+            continue  # an unreadable bag gets its error row when its frames are read
+        if len(info.image_topics) > 1:
+            info.pick_topic(None)  # raises, listing the topics
+
+
 def _root(inputs: tuple[str, ...]) -> str:
     """Return the folder frame names are relative to: the inputs' common folder."""
 
@@ -228,6 +245,8 @@ def _run(opts: RunOptions, out: Path, t0: float) -> RunSummary:
     _processor(cfg)  # loads and checks the goal, board and robot before any frame
     camera = load_camera_file(opts.camera_file) if opts.camera_file else None
     sources = list_sources(list(opts.inputs))
+    if opts.topic is None:
+        _check_topics(sources)
     ctx = TaskContext(cfg, _root(opts.inputs), opts.topic, opts.every, opts.start_s,
                       opts.stop_s, camera)
     log.info("run: %d sources, goal %s, out %s, %d workers (%s)", len(sources),

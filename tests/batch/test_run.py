@@ -262,3 +262,32 @@ def test_fail_fast_stops_at_the_first_failed_frame(images: Path, tmp_path: Path)
     assert 1 <= len(rows) < 8  # the report holds what was done before the stop
     assert any(r["status"] != "ok" for r in rows)
     assert "fail-fast" in (out / "run.log").read_text()
+
+
+def test_bag_with_two_image_topics_needs_topic(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    img_t = ts.types["sensor_msgs/msg/Image"]
+    header_t = ts.types["std_msgs/msg/Header"]
+    time_t = ts.types["builtin_interfaces/msg/Time"]
+    img = render_scene(BOARD, np.random.default_rng(8), size=(640, 360), difficulty=0.0,
+                       tunnels=0, color="red").image
+    bag = tmp_path / "two"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        for topic in ("/left/image", "/right/image"):
+            conn = writer.add_connection(topic, img_t.__msgtype__, typestore=ts)
+            msg = img_t(header=header_t(stamp=time_t(sec=1, nanosec=0), frame_id="cam"),
+                        height=360, width=640, encoding="bgr8", is_bigendian=0, step=640 * 3,
+                        data=np.ascontiguousarray(img).reshape(-1))
+            writer.write(conn, 1_000_000_000, ts.serialize_cdr(msg, img_t.__msgtype__))
+    out = tmp_path / "out"
+    assert main(["run", str(bag), "--goal", str(_goal(tmp_path)), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "/left/image" in err
+    assert "/right/image" in err
+    assert main(["run", str(bag), "--goal", str(_goal(tmp_path)), "--out", str(out),
+                 "--topic", "/right/image", "--workers", "1"]) in (0, 3)
+    assert len(_report(out)) == 1
