@@ -291,3 +291,23 @@ def test_bag_with_two_image_topics_needs_topic(tmp_path: Path,
     assert main(["run", str(bag), "--goal", str(_goal(tmp_path)), "--out", str(out),
                  "--topic", "/right/image", "--workers", "1"]) in (0, 3)
     assert len(_report(out)) == 1
+
+
+def test_goal_given_as_a_photo_is_traced_with_the_same_detection(images: Path,
+                                                                 tmp_path: Path) -> None:
+    scene = render_scene(BOARD, np.random.default_rng(22), size=(960, 540), difficulty=0.0,
+                         tunnels=0, color="red")
+    (tmp_path / "goal.jpg").write_bytes(scene.jpeg)
+    goal = tmp_path / "goal.json"
+    goal.write_text(json.dumps({"board": "nist-atb3", "goal": {"image": "goal.jpg"}}))
+    out = tmp_path / "out"
+    main(["run", str(images / "scene_00.jpg"), "--goal", str(goal), "--out", str(out),
+          "--workers", "1"])
+    (row,) = _report(out)
+    assert row["status"] == "ok"
+    assert isinstance(row["goal_sequence"], str)
+    assert len(row["goal_sequence"].split()) >= 2
+    # A photo without a cable cannot be a goal: refused before any frame, naming the field.
+    (tmp_path / "goal.jpg").write_bytes((images / "notes.txt").read_bytes())
+    assert main(["run", str(images), "--goal", str(goal), "--out", str(tmp_path / "o2")]) == 2
+    assert not (tmp_path / "o2" / "report.csv").exists()
