@@ -79,7 +79,7 @@ class FrameProcessor:
         self.detector = self._new_detector()
         self.robot: RobotConfig | None = None
         if g.robot is not None:
-            self.robot, _warnings = load_robot(g.robot)
+            self.robot, _warnings = load_robot(g.robot)  # load_robot logs them
         self._goal_path = g.path_mm if g.path_mm is not None else (
             self._trace_goal_image(g.image) if g.image is not None else None)
         self._goal_cache: dict[int, tuple[RegionGraph, Sequence | Encoding]] = {}

@@ -110,6 +110,8 @@ _PROCESSORS: dict[RunConfig, FrameProcessor] = {}
 def _processor(cfg: RunConfig) -> FrameProcessor:
     proc = _PROCESSORS.get(cfg)
     if proc is None:
+        if not log.handlers:  # a worker process: the parent logs what its rows say
+            log.addHandler(logging.NullHandler())
         import cv2
 
         cv2.setNumThreads(1)  # one core per worker
@@ -242,7 +244,9 @@ def _run(opts: RunOptions, out: Path, t0: float) -> RunSummary:
                     overlays=opts.overlays)
     if opts.workers < 1:
         raise InputError(f"--workers: expected a positive integer, got {opts.workers!r}")
-    _processor(cfg)  # loads and checks the goal, board and robot before any frame
+    _PROCESSORS.clear()  # files may have changed since an earlier run in this process
+    _processor(cfg)  # loads and checks the goal, board and robot before any frame (and logs
+    # what loading the robot file capped)
     camera = load_camera_file(opts.camera_file) if opts.camera_file else None
     sources = list_sources(list(opts.inputs))
     if opts.topic is None:
