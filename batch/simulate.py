@@ -28,7 +28,14 @@ from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
-from routing.lookahead import Move, PhysicsPredictor, Predictor, choose_move, next_paper_move
+from routing.lookahead import (
+    GeometricPredictor,
+    Move,
+    PhysicsPredictor,
+    Predictor,
+    choose_move,
+    next_paper_move,
+)
 from routing.planner import plan
 
 FloatArray = npt.NDArray[np.float64]
@@ -48,7 +55,8 @@ class PlannerKind(StrEnum):
     """Which action to execute each iteration."""
 
     PAPER = "paper"  # the plan's first action, as the paper
-    LOOKAHEAD = "lookahead"  # the action whose predicted result is cheapest to finish
+    LOOKAHEAD = "lookahead"  # cheapest predicted result, predicted by the simulator itself
+    LOOKAHEAD_GEO = "lookahead-geo"  # cheapest predicted result, by the geometric rope model
 
 
 class Perception(StrEnum):
@@ -173,7 +181,8 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
     observer = _Observer(board, graph, exp.perception, rng)
     row["goal_sequence"] = _text(goal.sequence)
     routing_ms: list[float] = []
-    predictor = PhysicsPredictor(board)
+    predictor: Predictor = (GeometricPredictor(board) if exp.planner is PlannerKind.LOOKAHEAD_GEO
+                            else PhysicsPredictor(board))
     failed: set[tuple[int, ...]] = set()
     actions, success = 0, False
     prev: tuple[int, ...] | None = None

@@ -2,10 +2,14 @@
 
 The cable search covers the board only, and the components are left out of it, so one cable
 can come back from the tracer in pieces: cut by a tunnel it runs through, by a stretch the
-segmentation missed, or where it leaves the board and comes back. Pieces are joined, closest
-first: through a tunnel (one end at each entrance), across a short gap, or through the
-outside (both ends leave the board). An end that leaves the board is continued to
-``OUTSIDE_MM`` beyond the edge, so the encoding sees the cable go outside.
+segmentation missed, a crossing the tracer split, or where it leaves the board and comes back.
+The pieces are joined by one global choice: the chain (a subset of the pieces, their order and
+orientations) that maximises the length it covers minus the cost of its gaps. A gap costs its
+length across open board, a tenth of that under a component or off the board, almost nothing
+through a tunnel (one end at each entrance) or through the outside (both ends leave the
+board), plus a bend term; a gap that bends back or runs far across open board is not a joint
+at all. An end that leaves the board is continued to ``OUTSIDE_MM`` beyond the edge, so the
+encoding sees the cable go outside.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+import shapely
 
 FloatArray = npt.NDArray[np.float64]
 XY = tuple[float, float]
@@ -25,8 +30,30 @@ OUTSIDE_MM = 8.0
 TANGENT_MM = 8.0
 #: An end is continued along that direction when it meets the board's edge within this (mm).
 TANGENT_REACH_MM = 15.0
-#: Two piece ends closer than this (mm) are joined (a stretch the segmentation missed).
-JOIN_MM = 20.0
+#: A gap may run at most this far (mm) across open board (a stretch the segmentation or the
+#: tracer lost, e.g. a loop at a crossing); under components and off the board it may be
+#: longer. A scene holds one cable, so pieces are far more often one cable than two.
+JOIN_MM = 60.0
+#: The longest gap (mm) between two pieces on the board, whatever it runs under.
+MAX_GAP_MM = 90.0
+#: Cost per mm of a gap under a component or off the board, against 1 across open board.
+COVERED_COST = 0.1
+#: Cost (mm) of a full reversal at one joint: ``BEND_MM * (1 - cos angle)`` per end.
+BEND_MM = 15.0
+#: No joint bends more than this (degrees) at either end (gaps shorter than
+#: ``SHORT_GAP_MM`` are judged by the two ends' directions alone) ...
+MAX_BEND_DEG = 100.0
+#: ... unless the gap is long enough for a cable bent at this radius (mm) to turn that far.
+BEND_RADIUS_MM = 15.0
+SHORT_GAP_MM = 4.0
+#: Cost per mm of a gap through the outside.
+OUTSIDE_COST = 0.05
+#: Components are taken to hide the cable this far (mm) beyond their outline (the search
+#: leaves them out grown by 2.5 mm, and a traced end stops half a cable width short).
+COVER_GROW_MM = 4.5
+#: Pieces taken into the global choice (the longest ones); states kept per chain length.
+MAX_PIECES = 12
+BEAM = 300
 #: A piece end this close (mm) to a tunnel entrance is taken to run into that tunnel.
 TUNNEL_END_MM = 12.0
 #: Two ends leaving the board closer than this (mm) are one cable that left and came back.
@@ -100,42 +127,125 @@ def outward(p: FloatArray, size: tuple[float, float],
     return q
 
 
-def assemble(pieces: list[Piece], size: tuple[float, float],
-             tunnels: list[tuple[XY, XY]]) -> list[Piece]:
-    """Join the pieces of one cable; return the resulting paths, longest first.
+def open_board(size: tuple[float, float], outlines: list[FloatArray]) -> shapely.Geometry:
+    """Return the board area (mm) where a cable would be seen: on the board, off the components.
+
+    Args:
+        size: the board (width, height), mm.
+        outlines: each component's outline, (N, 2) float64 board frame mm.
+    """
+    inset = COVER_GROW_MM - 1.5
+    board = shapely.box(inset, inset, size[0] - inset, size[1] - inset)
+    if not outlines:
+        return board
+    comps = shapely.union_all([shapely.Polygon(o).buffer(COVER_GROW_MM) for o in outlines])
+    out = board.difference(comps)
+    shapely.prepare(out)
+    return out
+
+
+def assemble(pieces: list[Piece], size: tuple[float, float], tunnels: list[tuple[XY, XY]],
+             open_area: shapely.Geometry | None = None) -> list[Piece]:
+    """Join the pieces of one cable; return the resulting paths, the best chain first.
+
+    The first path is the best chain of all pieces; the next ones are the best chains of the
+    pieces left, in turn (a second cable, or pieces that cannot be part of the first).
 
     Args:
         pieces: the traced pieces, mm, with their ``leaves`` flags set.
         size: the board (width, height), mm.
         tunnels: each tunnel's two entrances (x, y) mm.
+        open_area: where a cable would be seen (``open_board``); None: the whole board.
     """
-    pieces = list(pieces)
-    while True:
-        best: tuple[float, int, int, int, int, list[FloatArray]] | None = None
-        for i, a in enumerate(pieces):
-            for j in range(i + 1, len(pieces)):
-                b = pieces[j]
-                for ea in (0, 1):
-                    for eb in (0, 1):
-                        cand = _joint(a, ea, b, eb, size, tunnels)
-                        if cand is not None and (best is None or cand[0] < best[0]):
-                            best = (cand[0], i, j, ea, eb, cand[1])
-        if best is None:
-            break
-        _, i, j, ea, eb, via = best
-        joined = _join(pieces[i], ea, pieces[j], eb, via)
-        pieces = [p for k, p in enumerate(pieces) if k not in (i, j)] + [joined]
-    for p in pieces:
+    if open_area is None:
+        open_area = open_board(size, [])
+    left = sorted(pieces, key=lambda p: -p.length)
+    out = []
+    while left:
+        order = _best_chain(left[:MAX_PIECES], size, tunnels, open_area)
+        out.append(_build(left, order, size, tunnels, open_area))
+        used = {i for i, _ in order}
+        left = [p for k, p in enumerate(left) if k not in used]
+    for p in out:
         start = [outward(p.mm[0], size, end_direction(p.mm, True))[None, :]] \
             if p.leaves[0] else []
         end = [outward(p.mm[-1], size, end_direction(p.mm, False))[None, :]] \
             if p.leaves[1] else []
         p.mm = np.concatenate([*start, p.mm, *end])
-    return sorted(pieces, key=lambda p: -p.length)
+    return out
+
+
+#: A chain: (piece index, the end it is entered by) in order.
+_Chain = list[tuple[int, int]]
+
+
+def _best_chain(pieces: list[Piece], size: tuple[float, float], tunnels: list[tuple[XY, XY]],
+                open_area: shapely.Geometry) -> _Chain:
+    """Return the chain of ``pieces`` with the most length less gap cost (beam search)."""
+    n = len(pieces)
+    cost: dict[tuple[int, int, int, int], float] = {}
+    for i in range(n):
+        for j in range(n):
+            if i != j:
+                for ea in (0, 1):
+                    for eb in (0, 1):
+                        if (j, eb, i, ea) in cost:
+                            cost[i, ea, j, eb] = cost[j, eb, i, ea]
+                            continue
+                        c = _joint(pieces[i], ea, pieces[j], eb, size, tunnels, open_area)
+                        if c is not None:
+                            cost[i, ea, j, eb] = c[0]
+    # state: (used mask, tail piece, its free end) -> (score, chain)
+    layer: dict[tuple[int, int, int], tuple[float, _Chain]] = {
+        (1 << i, i, 1 - e): (pieces[i].length, [(i, e)]) for i in range(n) for e in (0, 1)}
+    best = max(layer.values(), key=lambda v: v[0])
+    while layer:
+        nxt: dict[tuple[int, int, int], tuple[float, _Chain]] = {}
+        for (mask, t, et), (score, chain) in layer.items():
+            for k in range(n):
+                if mask >> k & 1:
+                    continue
+                for ek in (0, 1):
+                    gap_cost = cost.get((t, et, k, ek))
+                    if gap_cost is None:
+                        continue
+                    key = (mask | 1 << k, k, 1 - ek)
+                    s = score + pieces[k].length - gap_cost
+                    if key not in nxt or nxt[key][0] < s:
+                        nxt[key] = (s, [*chain, (k, ek)])
+        layer = dict(sorted(nxt.items(), key=lambda kv: -kv[1][0])[:BEAM])
+        if layer:
+            top = max(layer.values(), key=lambda v: v[0])
+            if top[0] > best[0]:
+                best = top
+    return best[1]
+
+
+def _build(pieces: list[Piece], order: _Chain, size: tuple[float, float],
+           tunnels: list[tuple[XY, XY]], open_area: shapely.Geometry) -> Piece:
+    """Join the chain ``order`` of ``pieces`` into one piece."""
+    i0, e0 = order[0]
+    first = pieces[i0]
+    # orient the first piece so that it ends at its free end (entered by e0)
+    acc = Piece(first.mm if e0 == 0 else first.mm[::-1], first.confidence,
+                [first.leaves[e0], first.leaves[1 - e0]])
+    for k, ek in order[1:]:
+        got = _joint(acc, 1, pieces[k], ek, size, tunnels, open_area)
+        via = [] if got is None else got[1]
+        acc = _join(acc, 1, pieces[k], ek, via)
+    return acc
+
+
+def _angle(u: FloatArray, v: FloatArray) -> float:
+    """Return the angle (radians) between unit vectors ``u`` and ``v``; 0 if either is 0."""
+    if float(np.hypot(*u)) < 0.5 or float(np.hypot(*v)) < 0.5:
+        return 0.0
+    return math.acos(max(-1.0, min(1.0, float(np.dot(u, v)))))
 
 
 def _joint(a: Piece, ea: int, b: Piece, eb: int, size: tuple[float, float],
-           tunnels: list[tuple[XY, XY]]) -> tuple[float, list[FloatArray]] | None:
+           tunnels: list[tuple[XY, XY]], open_area: shapely.Geometry
+           ) -> tuple[float, list[FloatArray]] | None:
     """Return (cost mm, via points) of joining a's end ``ea`` to b's end ``eb``, or None."""
     pa, pb = _end(a, ea), _end(b, eb)
     gap = float(np.hypot(*(pa - pb)))
@@ -143,14 +253,30 @@ def _joint(a: Piece, ea: int, b: Piece, eb: int, size: tuple[float, float],
         for e_a, e_b in ((ent0, ent1), (ent1, ent0)):
             da, db = math.dist(pa, e_a), math.dist(pb, e_b)
             if da <= TUNNEL_END_MM and db <= TUNNEL_END_MM:
-                return da + db, [np.asarray(e_a, np.float64), np.asarray(e_b, np.float64)]
+                return 0.1 * (da + db), [np.asarray(e_a, np.float64),
+                                         np.asarray(e_b, np.float64)]
     if a.leaves[ea] and b.leaves[eb]:
         if gap <= REJOIN_MM:
-            return gap, [outward(pa, size, end_direction(a.mm, ea == 0)),
-                         outward(pb, size, end_direction(b.mm, eb == 0))]
+            return OUTSIDE_COST * gap, [outward(pa, size, end_direction(a.mm, ea == 0)),
+                                        outward(pb, size, end_direction(b.mm, eb == 0))]
         return None
     if a.leaves[ea] or b.leaves[eb]:
         return None  # an end that leaves the board does not join one on it
-    if gap <= JOIN_MM:
-        return gap, []
-    return None
+    if gap > MAX_GAP_MM:
+        return None
+    da_out = end_direction(a.mm, ea == 0)
+    db_in = -end_direction(b.mm, eb == 0)
+    if gap < SHORT_GAP_MM:
+        bends = [_angle(da_out, db_in)]
+    else:
+        u = (pb - pa) / gap
+        bends = [_angle(da_out, u), _angle(u, db_in)]
+    if max(bends) > max(math.radians(MAX_BEND_DEG), gap / BEND_RADIUS_MM):
+        return None
+    seen = 0.0
+    if gap > 1e-9:
+        seen = float(shapely.intersection(shapely.LineString([pa, pb]), open_area).length)
+    if seen > JOIN_MM:
+        return None
+    bend = BEND_MM * sum(1.0 - math.cos(t) for t in bends)
+    return seen + COVERED_COST * (gap - seen) + bend, []

@@ -15,11 +15,12 @@ from typing import Any
 import cv2
 import numpy as np
 import numpy.typing as npt
+import shapely
 
 from data.board import BoardSpec, shape_outline
 from data.errors import InputError
 from data.types import BoardPose, Centreline, Failure, FailureReason, FrameDetection, Layout
-from detection.assemble import Piece, assemble
+from detection.assemble import Piece, assemble, open_board
 from detection.board import (
     BoardTemplate,
     find_board_quad,
@@ -150,6 +151,8 @@ class Detector:
         self._cache: _Cache | None = None
         #: AMBIGUOUS_CABLE when "auto" found two cable-like colours on the board's first frame
         self._ambiguous: Failure | None = None
+        #: where a cable would be seen on the board (``assemble.open_board``), per layout
+        self._open: tuple[Layout, shapely.Geometry] | None = None
 
     @property
     def detections(self) -> tuple[BoardPose, tuple[DetectedShape, ...]] | None:
@@ -432,7 +435,10 @@ class Detector:
                 leaves[k] = leaves[k] and float(edge_mm) <= LEAVE_EDGE_MM
             pieces.append(Piece(mm, p.confidence, leaves))
         tunnels = [c.tunnel.entrances for c in layout.board.components if c.tunnel is not None]
-        joined = [p for p in assemble(pieces, size, tunnels) if p.length >= MIN_CABLE_MM]
+        if self._open is None or self._open[0] is not layout:
+            self._open = (layout, open_board(size, [c.outline() for c in layout.board.components]))
+        joined = [p for p in assemble(pieces, size, tunnels, self._open[1])
+                  if p.length >= MIN_CABLE_MM]
         if not joined:
             return Failure(FailureReason.NO_CABLE,
                            f"only short cable-like pieces (< {MIN_CABLE_MM:g} mm) on the board")

@@ -7,8 +7,10 @@ only when the cable between it and the pick is long enough to reach the place po
 offers multi-edit candidates (drag a free cable end to the goal's end; move a whole wrong
 stretch between two fixed points at once; put the cable's point at 1/4, 1/2, 3/4 of its
 length onto the goal path's point at the same fraction), predicts each candidate's resulting
-cable with a model (:class:`PhysicsPredictor`: the cable simulator on the observed path; or
-:func:`predict_path`: follow-the-leader on the polyline, components ignored), encodes the
+cable with a model (:class:`PhysicsPredictor`: the cable simulator on the observed path, an
+upper bound; :class:`GeometricPredictor`: a rope model from the board geometry and the
+observed cable only; or :func:`predict_path`: follow-the-leader on the polyline, components
+ignored), encodes the
 prediction and executes the candidate whose predicted remaining modified-Levenshtein cost is
 lowest. Pure with respect to its inputs: it never touches the caller's simulation.
 
@@ -27,8 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from data.board import XY, BoardSpec
+from data.board import XY, BoardSpec, Circle, Rect, shape_outline
 from data.sim import CableSim
+from data.sim_geometry import tunnel_geometry
 from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.levenshtein import align
@@ -324,6 +327,184 @@ def correspondence_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[
             if kept:
                 out.append(Move(pick, place, kept, "match"))
     return out
+
+
+# --- geometric prediction: a rope dragged among the board's components ---------------------
+
+#: Cable radius (mm) the geometric model inflates the components by.
+GEO_CABLE_RADIUS_MM = 2.5
+#: Segment length (mm) of the geometric model's cable.
+GEO_SEGMENT_MM = 10.0
+#: Largest carry increment (mm): below a peg's inflated radius, so no point jumps through one.
+GEO_STEP_MM = 5.0
+#: Arc length (mm) either side of the grasp that is lifted over the components while carried.
+GEO_LIFT_MM = 30.0
+#: Relaxation passes after lowering (projection out of components, then length constraints).
+GEO_SETTLE_PASSES = 3
+#: Sides of the polygon that stands for a circle or ellipse that is not a peg.
+_GEO_SIDES = 12
+
+
+class GeometricPredictor:
+    """Predict a move's result from the board geometry and the observed cable alone.
+
+    A rope model, no simulator: the cable is resampled to ``segment_mm`` links; the grasped
+    link is carried to the place point in increments of at most ``step_mm``; after each, the
+    links between the grasp and the nearest held link (or the free end) on each side are
+    pulled after it (follow-the-leader: a link further than its length from its neighbour is
+    pulled onto the line to it, slack stays where it lies), held links stay put, and every
+    link outside the lifted part (``lift_mm`` of arc either side of the grasp) is pushed out
+    of the components, inflated by ``cable_radius_mm`` (pegs as circles, the others as convex
+    polygons). So a cable wrapped around a peg stays wrapped and slides around it, one pulled
+    past a peg slides off it, and a free end drags behind along the old path. A link lying
+    under a tunnel when the move starts is not pushed out of that tunnel (it may slide out of
+    it along the cable). After the place, the lifted part is lowered: a few passes of
+    push-out and length constraints.
+
+    Pure: no state between calls; about 2-6 ms per move here (numpy + Python floats).
+    """
+
+    def __init__(self, board: BoardSpec, *, segment_mm: float = GEO_SEGMENT_MM,
+                 step_mm: float = GEO_STEP_MM, lift_mm: float = GEO_LIFT_MM,
+                 cable_radius_mm: float = GEO_CABLE_RADIUS_MM) -> None:
+        self.segment_mm, self.step_mm, self.lift_mm = segment_mm, step_mm, lift_mm
+        centres, radii, polys, tunnel = [], [], [], []
+        mouths: list[FloatArray] = []
+        halves: list[float] = []
+        for comp in board.components:
+            shape = comp.shape
+            if isinstance(shape, Circle) and comp.tunnel is None:
+                centres.append(shape.center)
+                radii.append(shape.radius + cable_radius_mm)
+                continue
+            ring = shape_outline(shape, None if isinstance(shape, Rect) else _GEO_SIDES)
+            polys.append(ring)
+            tunnel.append(comp.tunnel is not None)
+            if comp.tunnel is None:
+                mouths.append(np.full((2, 2), np.inf))
+                halves.append(0.0)
+            else:
+                mouths.append(np.asarray(comp.tunnel.entrances, dtype=np.float64))
+                halves.append(tunnel_geometry(comp).mouth_half_mm + cable_radius_mm)
+        #: (C, 2) peg centres mm, (C,) inflated radii mm.
+        self.centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+        self.radii = np.asarray(radii, dtype=np.float64)
+        k = max((len(r) for r in polys), default=1)
+        normals = np.zeros((len(polys), k, 2))
+        offsets = np.full((len(polys), k), np.inf)  # padding: a side that is never the worst
+        for j, ring in enumerate(polys):
+            edge = np.roll(ring, -1, axis=0) - ring
+            n = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for a CCW ring
+            n /= np.hypot(*n.T)[:, None]
+            normals[j, :len(ring)] = n
+            offsets[j, :len(ring)] = (n * ring).sum(axis=1) + cable_radius_mm
+        #: (P, K, 2) outward unit normals, (P, K) offsets mm (inflated): inside <=> n.x < d.
+        self.normals, self.offsets = normals, offsets
+        self.tunnel = np.asarray(tunnel, dtype=bool)
+        #: (P, 2, 2) entrance points mm (inf for solid components), (P,) mouth half-widths mm.
+        self.mouths = np.asarray(mouths, dtype=np.float64).reshape(-1, 2, 2)
+        self.mouth_half = np.asarray(halves, dtype=np.float64)
+        self.cable_radius_mm = cable_radius_mm
+
+    def _signed(self, pts: FloatArray) -> tuple[FloatArray, npt.NDArray[np.intp]]:
+        """Return per link and polygon the largest n.x - d ((N, P), < 0 inside) and its side."""
+        s = np.einsum("nd,pkd->npk", pts, self.normals) - self.offsets[None]
+        return s.max(axis=2), s.argmax(axis=2)
+
+    def _push_out(self, pts: FloatArray, active: npt.NDArray[np.bool_],
+                  exempt: npt.NDArray[np.bool_]) -> None:
+        """Move the active links ((N,) bool) out of the inflated components (in place)."""
+        if len(self.radii):
+            d = pts[:, None, :] - self.centres[None]
+            dist = np.hypot(d[..., 0], d[..., 1])
+            inside = (dist < self.radii[None]) & active[:, None]
+            for i, c in zip(*np.nonzero(inside), strict=True):
+                r = dist[i, c]
+                u = d[i, c] / r if r > 1e-9 else np.array([1.0, 0.0])
+                pts[i] = self.centres[c] + u * self.radii[c]
+        if len(self.offsets):
+            worst, side = self._signed(pts)
+            # flags, as a tunnel's: a link at a mouth may slide in; one that left, is out
+            at_mouth = (np.hypot(*(pts[:, None, None, :] - self.mouths[None]).transpose(
+                3, 0, 1, 2)).min(axis=2) < self.mouth_half[None]) & self.tunnel[None]
+            exempt |= at_mouth & active[:, None]
+            exempt &= (worst + self.cable_radius_mm < 0) | at_mouth
+            inside = (worst < 0) & active[:, None] & ~exempt
+            for i, j in zip(*np.nonzero(inside), strict=True):
+                pts[i] -= worst[i, j] * self.normals[j, side[i, j]]
+
+    def __call__(self, path: FloatArray, move: Move) -> FloatArray:
+        """Return the predicted centreline: (M, 2) float64 board mm."""
+        length = float(_cumlen(path)[-1])
+        n_seg = max(2, round(length / self.segment_mm))
+        pts = _resample(path, n_seg + 1)
+        n = len(pts)
+        seg = float(length / n_seg)
+        p = int(np.argmin(np.hypot(*(pts - np.asarray(move.pick_mm)).T)))
+        held = sorted({int(np.argmin(np.hypot(*(pts - np.asarray(h)).T)))
+                       for h in move.holds_mm} - {p})
+        lo = max((h for h in held if h < p), default=0)
+        hi = min((h for h in held if h > p), default=n - 1)
+        fixed = {h: (float(pts[h, 0]), float(pts[h, 1])) for h in held}
+        if len(self.offsets):  # links under a tunnel (footprint, not inflated) stay under it
+            worst, _ = self._signed(pts)
+            exempt = ((worst + self.cable_radius_mm) < 0) & self.tunnel[None]
+        else:
+            exempt = np.zeros((n, 0), dtype=bool)
+        lift = int(self.lift_mm // seg)
+        idx = np.arange(n)
+        ground = np.abs(idx - p) > lift
+        for h in held:
+            ground[h] = False
+        start = pts[p].copy()
+        goal = np.asarray(move.place_mm, dtype=np.float64)
+        steps = max(1, math.ceil(math.dist(start, goal) / self.step_mm))
+        xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
+        for k in range(1, steps + 1):
+            gx, gy = start + (goal - start) * (k / steps)
+            xs[p], ys[p] = float(gx), float(gy)
+            _drag(xs, ys, seg, p, lo, fixed)
+            _drag(xs, ys, seg, p, hi, fixed)
+            pts[:, 0], pts[:, 1] = xs, ys
+            self._push_out(pts, ground, exempt)
+            xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
+        free = np.ones(n, dtype=bool)
+        for h in held:
+            free[h] = False
+        for _ in range(GEO_SETTLE_PASSES):  # lower the lifted part
+            self._push_out(pts, free, exempt)
+            xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
+            _drag(xs, ys, seg, p, lo, fixed)
+            _drag(xs, ys, seg, p, hi, fixed)
+            pts[:, 0], pts[:, 1] = xs, ys
+        return pts
+
+
+def _drag(xs: list[float], ys: list[float], seg: float, p: int, stop: int,
+          fixed: dict[int, tuple[float, float]]) -> None:
+    """Pull links ``p +- 1 ... stop`` after link ``p`` (in place); a held ``stop`` stays.
+
+    Follow-the-leader towards ``stop``; when ``stop`` is held, a backward pass from it
+    (FABRIK) restores its place, and the link next to the grasp may be left longer.
+    """
+    if stop == p:
+        return
+    step = 1 if stop > p else -1
+    for k in range(p + step, stop + step, step):
+        q = k - step
+        dx, dy = xs[k] - xs[q], ys[k] - ys[q]
+        d = math.hypot(dx, dy)
+        if d > seg:
+            xs[k], ys[k] = xs[q] + dx * seg / d, ys[q] + dy * seg / d
+    if stop not in fixed:
+        return
+    xs[stop], ys[stop] = fixed[stop]
+    for k in range(stop - step, p, -step):
+        q = k + step
+        dx, dy = xs[k] - xs[q], ys[k] - ys[q]
+        d = math.hypot(dx, dy)
+        if d > seg:
+            xs[k], ys[k] = xs[q] + dx * seg / d, ys[q] + dy * seg / d
 
 
 @dataclass(frozen=True)

@@ -117,3 +117,24 @@ def test_ends_leave_the_board_as_the_cable_does(board: BoardSpec, scenes: list[S
             assert _off_board(end) == _off_board(near), (end, near)
             seen.add(_off_board(near))
     assert seen == {True, False}  # both kinds of end were checked
+
+
+def test_pieces_of_one_crossing_cable_are_one_path(board: BoardSpec) -> None:
+    # One red cable looping over itself: the tracer returns it in three long pieces (one
+    # stretch of the loop lost at the crossing); they are one cable, not AMBIGUOUS_CABLE.
+    scene = render_scene(board, np.random.default_rng(21), size=(960, 540), difficulty=0.0,
+                         tunnels=0, color="red")
+    res = Detector(board, color=scene.color).detect(scene.image)
+    assert isinstance(res, FrameDetection), res
+    mm = res.cable.points_mm
+    assert mm is not None
+    truth = shapely.LineString(scene.path_mm)
+    # the one path runs from one true end to the other ...
+    ends = np.array([scene.path_mm[0], scene.path_mm[-1]])
+    for end in (mm[0], mm[-1]):
+        assert float(np.hypot(*(ends - end).T).min()) < 6.0, end
+    # ... and covers most of the true centreline, within 2 mm
+    samples = shapely.line_interpolate_point(truth, np.linspace(0.0, 1.0, 200),
+                                             normalized=True)
+    covered = shapely.distance(shapely.LineString(mm), samples) <= 2.0
+    assert float(np.mean(covered)) > 0.75

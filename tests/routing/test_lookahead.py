@@ -12,6 +12,7 @@ from data.types import RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.lookahead import (
+    GeometricPredictor,
     Move,
     PhysicsPredictor,
     arc_position,
@@ -130,3 +131,51 @@ def test_physics_lookahead_move_reaches_the_goal_in_the_simulator() -> None:
     sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm))
     after = plan(g, encode_path(g, sim.path_mm()), goal)
     assert after.cost == choice.predicted_cost
+
+
+def test_geometric_prediction_wraps_a_peg_as_the_simulator_does() -> None:
+    # The left end, dragged down past a peg, catches on it: the cable wraps the peg (as the
+    # simulator predicts); the component-blind follow-the-leader pulls it through the peg.
+    g = _graph(100.0)
+    path, move = _line(110.0), Move((20.0, 110.0), (140.0, 30.0), ())
+    geo = GeometricPredictor(g.board)(path, move)
+    physics = PhysicsPredictor(g.board)(path, move)
+    blind = predict_path(path, move)
+    assert encode_path(g, geo).sequence == encode_path(g, physics).sequence
+    assert encode_path(g, blind).sequence != encode_path(g, physics).sequence
+    peg_clearance = np.hypot(*(geo - (100.0, 100.0)).T).min()
+    assert peg_clearance > 8.0 + 2.0  # outside the peg (inflated by the cable radius, 2.5)
+    assert np.hypot(*(blind - (100.0, 100.0)).T).min() < 8.0
+    assert np.allclose(geo[0], move.place_mm)
+
+
+def test_geometric_prediction_keeps_holds_length_and_free_end() -> None:
+    g = _graph(40.0)
+    path = _line(60.0)
+    path[1::2, 1] += 10.0  # slack between the holds
+    move = Move((100.0, 60.0), (100.0, 140.0), ((40.0, 60.0), (160.0, 60.0)))
+    out = GeometricPredictor(g.board)(path, move)
+    length = float(np.hypot(*np.diff(path, axis=0).T).sum())
+    seg = np.hypot(*np.diff(out, axis=0).T)
+    assert seg.sum() <= length + 1e-6  # inextensible
+    assert np.hypot(*(out - (100.0, 140.0)).T).min() < 1e-6  # the grasp is at the place
+    for h in move.holds_mm:  # held links stay put, and nothing outside them moves
+        assert np.hypot(*(out - h).T).min() < 6.0
+    assert np.allclose(out[0], path[0], atol=6.0)
+    free = GeometricPredictor(g.board)(_line(60.0), Move((180.0, 60.0), (180.0, 160.0), ()))
+    assert np.allclose(free[-1], (180.0, 160.0))
+    assert free[0, 0] > 20.0 + 1.0  # the free end is dragged after the grasp
+
+
+def test_geometric_lookahead_chooses_a_move_that_works_in_the_simulator() -> None:
+    g = _graph(40.0, 100.0, 160.0)
+    sim = CableSim(g.board, _line(20.0), seed=0)
+    cur = encode_path(g, sim.path_mm())
+    goal = encode_path(g, _line(180.0))
+    p = plan(g, cur, goal)
+    choice = choose_move(g, p, cur, goal, predict=GeometricPredictor(g.board))
+    assert choice is not None
+    assert choice.predicted_cost < p.cost
+    m = choice.move
+    sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm))
+    assert plan(g, encode_path(g, sim.path_mm()), goal).cost < p.cost
