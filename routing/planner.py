@@ -42,8 +42,8 @@ def plan(graph: RegionGraph, current: Sequence | Encoding, goal: Sequence | Enco
     """
     cur_enc = current if isinstance(current, Encoding) else None
     goal_enc = goal if isinstance(goal, Encoding) else None
-    cur = cur_enc.sequence if cur_enc is not None else tuple(current)  # type: ignore[arg-type]
-    gl = goal_enc.sequence if goal_enc is not None else tuple(goal)  # type: ignore[arg-type]
+    cur = current.sequence if isinstance(current, Encoding) else tuple(current)
+    gl = goal.sequence if isinstance(goal, Encoding) else tuple(goal)
     if not cur or not gl:
         which = "current" if not cur else "goal"
         raise PlanningError(f"the {which} sequence is empty")
