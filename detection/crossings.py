@@ -11,7 +11,10 @@ once, by the least total bending energy (the squared turns from each arm's headi
 chord between the anchors and off it into the other arm) plus a width term; an arm may stay
 unpaired (a cable ends in the blob, or a T). The two ends of one edge (a loop of cable through
 its own crossing) are never paired with each other when the region has other arms, so the
-loop's cable passes the crossing twice. Coordinates are ``rc`` (row, col) pixels, float64.
+loop's cable passes the crossing twice. A shallow self-crossing that thinning splits into a
+*lens* (two 3-way junctions joined by the loop and by the stretch the two passes share) is
+resolved first, as one cable along the shared stretch, round the loop and along it again.
+Coordinates are ``rc`` (row, col) pixels, float64.
 """
 
 from __future__ import annotations
@@ -38,6 +41,9 @@ UNPAIRED_COST = 1.2
 
 #: The cost (rad^2) of leaving unpaired an arm whose edge returns to the same region (a loop).
 LOOP_UNPAIRED_COST = 4.0
+
+#: A lens whose edges are at least this share of its outer arms' width is a cable's loop.
+LENS_WIDTH_RATIO = 0.75
 
 #: The weight of the squared log width ratio of two arms in their pairing cost.
 WIDTH_WEIGHT = 4.0
@@ -358,6 +364,98 @@ def _assign_lanes(pairs: list[tuple[Lane, Lane]], geoms: dict[Arm, ArmGeom],
     return out
 
 
+def _lens_arm(g: SkeletonGraph, arm: Arm, centre: FloatArray, radius: float,
+              fit_factor: float) -> ArmGeom:
+    """Cut an arm at a lens junction; an end branch wholly inside is anchored at its tip."""
+    hw = edge_halfwidth(g, g.edges[arm[0]])
+    geom = _cut_arm(g, arm, centre[None, :], np.array([radius]), hw, fit_factor)
+    if geom is not None:
+        return geom
+    pts = oriented(g.edges[arm[0]], arm[1])
+    return ArmGeom(anchor=pts[-1], out_dir=fit_direction(pts), trim_px=float(arclen(pts)[-1]),
+                   halfwidth=hw)
+
+
+def _side_at(g: SkeletonGraph, eid: int, n: int) -> int:
+    """Return the side (0 at ``u``, 1 at ``v``) of edge ``eid`` that ends at node ``n``."""
+    return 0 if g.edges[eid].u == n else 1
+
+
+def _turn(geom: dict[Arm, ArmGeom], x: Arm, y: Arm) -> float:
+    """Return the bending (rad^2) of coming in along arm ``x`` and leaving along arm ``y``."""
+    gx, gy = geom[x], geom[y]
+    return turn_cost(gx.anchor, -gx.out_dir, gy.anchor, gy.out_dir)
+
+
+def _resolve_lenses(g: SkeletonGraph, regions: list[list[int]], rad: dict[int, float],
+                    skip: set[int], res: Resolution, fit_factor: float) -> set[int]:
+    """Resolve lenses: two 3-way junctions joined by two edges of the full cable width.
+
+    A cable crossing itself at a shallow angle (or running into a tight loop) shows as a
+    lens: it comes in at one junction, runs the shared stretch ``s``, goes round the loop
+    ``l`` back and along ``s`` again, and leaves at the other junction. ``s`` gets two lanes;
+    of the two edges, ``s`` is the one the other three arms join most smoothly. A lens of
+    thin edges is a hole in the cable and is left to the regions. The two junctions may be
+    two regions of one node each, or one region of the two (its inner edge is then kept).
+    Links, geometry and lanes are written to ``res``.
+
+    Returns:
+        The ids of the junctions resolved; their regions are not paired again.
+    """
+    deg = g.degrees()
+    single = {reg[0] for reg in regions if len(reg) == 1 and deg[reg[0]] == 3}
+    pairs = {frozenset(reg) for reg in regions if len(reg) == 2 and all(deg[n] == 3 for n in reg)}
+    by_pair: dict[frozenset[int], list[int]] = {}
+    for eid, e in g.edges.items():
+        if e.u == e.v:
+            continue
+        key = frozenset((e.u, e.v))
+        if key in pairs or (eid not in skip and e.u in single and e.v in single):
+            by_pair.setdefault(key, []).append(eid)
+    done: set[int] = set()
+    for pair, eids in sorted(by_pair.items(), key=lambda kv: sorted(kv[1])):
+        if len(eids) != 2 or pair & done or any(i in skip - res.dropped for i in eids):
+            continue
+        j0, j1 = sorted(pair)
+        outer = []
+        for j in (j0, j1):
+            rest = [(i, sd) for i, sd in g.incident(j) if i not in eids]
+            outer.append(rest[0] if len(rest) == 1 else None)
+        o0, o1 = outer
+        if o0 is None or o1 is None or o0[0] == o1[0] or o0[0] in skip or o1[0] in skip:
+            continue
+        hw_in = min(edge_halfwidth(g, g.edges[i]) for i in eids)
+        hw_out = max(edge_halfwidth(g, g.edges[o[0]]) for o in (o0, o1))
+        if hw_in < LENS_WIDTH_RATIO * hw_out:
+            continue
+        geom: dict[Arm, ArmGeom] = {}
+        for arm, j in [(o0, j0), (o1, j1)] + [((i, _side_at(g, i, j)), j)
+                                              for i in eids for j in (j0, j1)]:
+            geom[arm] = _lens_arm(g, arm, g.nodes[j].rc, rad[j], fit_factor)
+        costs = []
+        for sh, lo in (eids, eids[::-1]):
+            s0, s1 = (sh, _side_at(g, sh, j0)), (sh, _side_at(g, sh, j1))
+            l0, l1 = (lo, _side_at(g, lo, j0)), (lo, _side_at(g, lo, j1))
+            turns = [_turn(geom, x, y) for x, y in ((o0, s0), (l0, s0), (s1, l1), (s1, o1))]
+            costs.append((sum(turns), sh, lo))
+        costs.sort()
+        _, sh, lo = costs[0]
+        conf = 0.5 + 0.5 * float(np.clip(costs[1][0] - costs[0][0], 0.0, 1.0))
+        s0l, s1l = _side_at(g, sh, j0), _side_at(g, sh, j1)
+        links = [((o0[0], o0[1], 0), (sh, s0l, 0)),
+                 ((sh, s1l, 0), (lo, _side_at(g, lo, j1), 0)),
+                 ((lo, _side_at(g, lo, j0), 0), (sh, s0l, 1)),
+                 ((sh, s1l, 1), (o1[0], o1[1], 0))]
+        for a, b in links:
+            res.link[a], res.link[b] = b, a
+            res.conf[a] = res.conf[b] = conf
+        res.geoms.update(geom)
+        res.dropped -= set(eids)
+        res.lanes[sh] = 2
+        done |= {j0, j1}
+    return done
+
+
 def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_factor: float,
             default_hw: float) -> Resolution:
     """Find the crossing regions of ``g``, cut them out and pair their arms.
@@ -369,7 +467,10 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
     double = _shared_edges(g, regions, internal)
     res = Resolution(link={}, geoms={}, conf={}, dropped=set(internal),
                      lanes={eid: 2 if eid in double else 1 for eid in g.edges})
+    done = _resolve_lenses(g, regions, rad, internal | double, res, fit_factor)
     for region in regions:
+        if region[0] in done:
+            continue
         members = set(region)
         centres = np.array([g.nodes[n].rc for n in region])
         radii = np.array([rad[n] for n in region])

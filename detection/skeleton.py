@@ -371,6 +371,16 @@ def _dissolve(g: SkeletonGraph) -> bool:
     return changed
 
 
+def _closes_loop(g: SkeletonGraph, n: int, eid: int) -> bool:
+    """Return whether the edges at junction ``n`` other than ``eid`` all go to one node.
+
+    Removing ``eid`` would then leave those edges as one loop through that node: the end
+    branch is a cable's end that leaves its own crossing, not a spur.
+    """
+    far = {g.edges[i].end_node(1 - side) for i, side in g.incident(n) if i != eid}
+    return len(far) == 1
+
+
 def _prune_spurs(g: SkeletonGraph, spur_factor: float, default_hw: float) -> bool:
     """Remove short end branches: shorter than the junction's half width + factor x width."""
     deg = g.degrees()
@@ -380,6 +390,8 @@ def _prune_spurs(g: SkeletonGraph, spur_factor: float, default_hw: float) -> boo
             n_end, n_j = e.end_node(side), e.end_node(1 - side)
             if g.nodes[n_end].kind != END or deg[n_j] < 3 or n_end == n_j:
                 continue
+            if deg[n_j] == 3 and _closes_loop(g, n_j, eid):
+                continue  # a cable's end next to its own crossing: pruning it makes a loop
             hw = local_halfwidth(g, n_j, default_hw)
             limit = g.nodes[n_j].halfwidth + spur_factor * 2.0 * hw
             if e.length < limit:

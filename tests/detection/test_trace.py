@@ -386,3 +386,53 @@ def test_tight_trochoid_loop_is_one_path(width: int) -> None:
     paths = trace_mask(render([c], width))
     assert len(paths) == 1
     assert covers(paths[0], c, max(3.0, width / 2))
+
+
+def ring_loop(radius: float, exit_deg: float, tail: float) -> FloatArray:
+    """A cable coming down, once round a ring and off at ``exit_deg`` to the way it came.
+
+    It joins the ring along a tangent and leaves it along another, so for small angles it
+    runs along itself over a stretch: a lens of two junctions with the loop and the shared
+    stretch between them. ``tail`` (px) is the length of the cable after the ring.
+    """
+    c = np.array([300.0, 240.0])
+    a = np.linspace(0.0, 2 * np.pi + np.deg2rad(exit_deg), 1200)
+    ring = c + radius * np.stack([np.cos(a), np.sin(a)], axis=1)
+    down = ring[0] + np.linspace(-150.0, 0.0, 300)[:-1, None] * np.array([0.0, 1.0])
+    d = np.array([-np.sin(a[-1]), np.cos(a[-1])])
+    out = ring[-1] + np.linspace(0.0, tail, max(3, int(2 * tail)))[1:, None] * d
+    return np.concatenate([down, ring, out])
+
+
+def passes(p: Centreline, at: FloatArray, radius: float) -> int:
+    """Return how many separate times the path comes within ``radius`` px of ``at``."""
+    near = np.hypot(*(p.points_px - at).T) < radius
+    return int(np.count_nonzero(np.diff(near.astype(np.int8)) == 1) + int(near[0]))
+
+
+@pytest.mark.parametrize(("radius_w", "exit_deg"), [(2.0, 25.0), (2.0, 60.0), (2.5, 40.0),
+                                                    (3.0, 90.0)])
+def test_shallow_self_crossing_runs_round_the_loop_and_twice_along_the_shared_stretch(
+        radius_w: float, exit_deg: float) -> None:
+    width = 8
+    c = ring_loop(radius_w * width, exit_deg, 120.0)
+    paths = trace_mask(render([c], width))
+    assert len(paths) == 1, [p.length_px for p in paths]
+    p = paths[0]
+    assert covers(p, c, width / 2)
+    assert abs(p.length_px - length(c)) / length(c) < 0.05
+    # The stretch where it runs along itself (the ring's right-most point) is passed twice.
+    assert passes(p, np.array([300.0 + radius_w * width, 240.0]), width / 2) == 2
+
+
+@pytest.mark.parametrize(("exit_deg", "tail_w"), [(20.0, 3.0), (40.0, 2.5), (40.0, 4.0)])
+def test_short_end_just_after_the_own_crossing_is_kept(exit_deg: float, tail_w: float) -> None:
+    # The cable ends a few widths after crossing itself: not a spur, the path reaches it.
+    width = 8
+    c = ring_loop(2.5 * width, exit_deg, tail_w * width)
+    paths = trace_mask(render([c], width))
+    assert len(paths) == 1, [p.length_px for p in paths]
+    p = paths[0]
+    assert covers(p, c, width / 2)
+    tip_d = min(float(np.hypot(*(e - c[-1]))) for e in (p.points_px[0], p.points_px[-1]))
+    assert tip_d < 0.75 * width
