@@ -311,21 +311,17 @@ def _refine_quad(gray: U8Image, quad: FloatArray, half_px: int) -> FloatArray | 
     return out
 
 
-def _bilinear(img: U8Image, x: FloatArray, y: FloatArray) -> FloatArray:
-    """Sample the (H, W) uint8 image at float pixel (x, y) arrays, bilinear, edge-clamped."""
+def sample_bilinear(img: npt.NDArray[Any], x: FloatArray, y: FloatArray) -> FloatArray:
+    """Sample the (H, W) image at float pixel (x, y) arrays, bilinear, edge-clamped, float64."""
     h, w = img.shape
     x = np.clip(x, 0, w - 1.001)
     y = np.clip(y, 0, h - 1.001)
     x0 = x.astype(np.intp)
     y0 = y.astype(np.intp)
     fx, fy = x - x0, y - y0
-    f = img.astype(np.float32, copy=False) if img.dtype != np.uint8 else img
-    v00 = f[y0, x0].astype(np.float64)
-    v01 = f[y0, x0 + 1]
-    v10 = f[y0 + 1, x0]
-    v11 = f[y0 + 1, x0 + 1]
-    out: FloatArray = (v00 * (1 - fx) * (1 - fy) + v01 * fx * (1 - fy) + v10 * (1 - fx) * fy
-                       + v11 * fx * fy)
+    v00 = img[y0, x0].astype(np.float64)
+    out: FloatArray = (v00 * (1 - fx) * (1 - fy) + img[y0, x0 + 1] * fx * (1 - fy)
+                       + img[y0 + 1, x0] * (1 - fx) * fy + img[y0 + 1, x0 + 1] * fx * fy)
     return out
 
 
@@ -348,7 +344,7 @@ def _fit_side(g: U8Image, a: FloatArray, b: FloatArray, centre: FloatArray,
     shifts = np.array([-1.0, 0.0, 1.0])
     pts = (base[None, :, None, :] + shifts[:, None, None, None] * t_dir
            + offs[None, None, :, None] * n)
-    prof = _bilinear(g, pts[..., 0], pts[..., 1]).mean(axis=0)
+    prof = sample_bilinear(g, pts[..., 0], pts[..., 1]).mean(axis=0)
     prof[:, 1:-1] = 0.25 * prof[:, :-2] + 0.5 * prof[:, 1:-1] + 0.25 * prof[:, 2:]
     grad = prof[:, 2:] - prof[:, :-2]  # derivative along the outward normal, at offs[1:-1]
     k = np.argmin(grad, axis=1)  # bright inside -> dark outside: most negative step

@@ -14,7 +14,7 @@ import numpy as np
 import numpy.typing as npt
 
 from data.board import Rect, Shape, shape_outline
-from detection.board import grow_shape
+from detection.board import grow_shape, sample_bilinear
 
 FloatArray = npt.NDArray[np.float64]
 F32Image = npt.NDArray[np.float32]
@@ -78,8 +78,8 @@ def refine_centre(grads: tuple[F32Image, F32Image], to_rect: FloatArray, shape: 
     offs = np.arange(-r, r + 1, dtype=np.float64)
     du, dv = np.meshgrid(offs, offs)
     cand = pts[None, :, :] + np.stack([du.ravel(), dv.ravel()], 1)[:, None, :]
-    gxs = _sample(gx, cand[..., 0], cand[..., 1])
-    gys = _sample(gy, cand[..., 0], cand[..., 1])
+    gxs = sample_bilinear(gx, cand[..., 0], cand[..., 1])
+    gys = sample_bilinear(gy, cand[..., 0], cand[..., 1])
     drop = -(gxs * nrm[None, :, 0] + gys * nrm[None, :, 1])  # score falls going outwards
     val = np.clip(drop, 0.0, None).mean(axis=1).reshape(du.shape)
     k = int(np.argmax(val))
@@ -100,19 +100,6 @@ def _parabola(a: float, b: float, c: float) -> float:
     return float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
 
 
-def _sample(img: F32Image, x: FloatArray, y: FloatArray) -> FloatArray:
-    """Sample the (h, w) float32 image at float pixel (x, y), bilinear, edge-clamped."""
-    h, w = img.shape
-    x = np.clip(x, 0, w - 1.001)
-    y = np.clip(y, 0, h - 1.001)
-    x0 = x.astype(np.intp)
-    y0 = y.astype(np.intp)
-    fx, fy = x - x0, y - y0
-    out: FloatArray = (img[y0, x0] * (1 - fx) * (1 - fy) + img[y0, x0 + 1] * fx * (1 - fy)
-                       + img[y0 + 1, x0] * (1 - fx) * fy + img[y0 + 1, x0 + 1] * fx * fy)
-    return out
-
-
 def contrast(score: F32Image, to_rect: FloatArray, shape: Shape, band_mm: float = 2.0) -> float:
     """Return the mean score just inside the shape's outline minus the mean just outside.
 
@@ -127,5 +114,5 @@ def contrast(score: F32Image, to_rect: FloatArray, shape: Shape, band_mm: float 
             sh = grow_shape(shape, -0.25 * min(shape.size))
         pts, _ = outline_with_normals(sh)
         uv = pts @ A.T + to_rect[:2, 2]
-        vals.append(float(_sample(score, uv[:, 0], uv[:, 1]).mean()))
+        vals.append(float(sample_bilinear(score, uv[:, 0], uv[:, 1]).mean()))
     return vals[0] - vals[1]
