@@ -69,9 +69,11 @@ def register(sub: Any) -> None:
     p.add_argument("--goals", default="both", choices=("random", "curated", "both"))
     p.add_argument("--perception", default="state", choices=[k.value for k in Perception])
     p.add_argument("--planner", default="paper", metavar="NAME[,NAME]",
-                   help="paper, lookahead (predicts with the simulator: an upper "
-                        "bound), lookahead-geo (geometric rope model), comma-separated "
-                        "(run on the same experiments, compared side by side)")
+                   help="paper, lookahead (predicts with a coarse cable model whose "
+                        "parameters differ from the world's), lookahead-oracle (predicts "
+                        "with the world's own physics: an upper bound), lookahead-geo "
+                        "(geometric rope model); comma-separated: run on the same "
+                        "experiments, compared side by side")
     p.add_argument("--max-actions", type=int, default=30)
     p.add_argument("--workers", type=int, default=1, metavar="W")
     p.add_argument("--filmstrips", action="store_true", help="one PNG per experiment")
@@ -112,7 +114,7 @@ def summarize(results: list[Result], planners: list[PlannerKind]) -> dict[str, A
             "routing_ms_max": float(ms.max()) if len(ms) else None,
         }
     p = out["planners"]
-    for name in ("lookahead", "lookahead-geo"):
+    for name in ("lookahead", "lookahead-oracle", "lookahead-geo"):
         if "paper" in p and name in p and p["paper"]["mean_actions"]:
             key = f"{name.replace('-', '_')}_over_paper_mean_actions"
             out[key] = p[name]["mean_actions"] / p["paper"]["mean_actions"]
@@ -169,7 +171,7 @@ def _print_summary(summary: dict[str, Any], planners: list[PlannerKind]) -> None
         vals = [summary["planners"][pk.value][k] for pk in planners]
         print(f"{k:<16}" + "".join(
             f"{v:>12.3f}" if isinstance(v, float) else f"{v!s:>12}" for v in vals))
-    for name in ("lookahead", "lookahead_geo"):
+    for name in ("lookahead", "lookahead_oracle", "lookahead_geo"):
         key = f"{name}_over_paper_mean_actions"
         if key in summary:
             print(f"{name}/paper mean actions: {summary[key]:.3f}")

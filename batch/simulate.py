@@ -35,6 +35,7 @@ from routing.lookahead import (
     Predictor,
     choose_move,
     next_paper_move,
+    oracle_predictor,
 )
 from routing.planner import plan
 
@@ -55,7 +56,8 @@ class PlannerKind(StrEnum):
     """Which action to execute each iteration."""
 
     PAPER = "paper"  # the plan's first action, as the paper
-    LOOKAHEAD = "lookahead"  # cheapest predicted result, predicted by the simulator itself
+    LOOKAHEAD = "lookahead"  # cheapest predicted result, by a coarse, mis-set cable model
+    LOOKAHEAD_ORACLE = "lookahead-oracle"  # the same, predicted by the world's own physics
     LOOKAHEAD_GEO = "lookahead-geo"  # cheapest predicted result, by the geometric rope model
 
 
@@ -181,8 +183,9 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
     observer = _Observer(board, graph, exp.perception, rng)
     row["goal_sequence"] = _text(goal.sequence)
     routing_ms: list[float] = []
-    predictor: Predictor = (GeometricPredictor(board) if exp.planner is PlannerKind.LOOKAHEAD_GEO
-                            else PhysicsPredictor(board))
+    predictor: Predictor = {PlannerKind.LOOKAHEAD_GEO: GeometricPredictor,
+                            PlannerKind.LOOKAHEAD_ORACLE: oracle_predictor}.get(
+                                exp.planner, PhysicsPredictor)(board)
     failed: set[tuple[int, ...]] = set()
     actions, success = 0, False
     prev: tuple[int, ...] | None = None
@@ -210,7 +213,8 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
             break
         if keep_frames:
             res.frames.append((current.path_mm.copy(), move))
-        rec = sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm))
+        rec = sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm),
+                             via_mm=list(move.via_mm))
         res.steps.append({
             "experiment": exp.index, "planner": exp.planner.value, "step": actions,
             "sequence": _text(current.sequence), "cost": result.cost, "edits": len(result.edits),

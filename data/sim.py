@@ -532,6 +532,7 @@ class CableSim:
 
     def pick_place(self, pick_mm: Sequence[float], place_mm: Sequence[float], *,
                    fixed_mm: Sequence[Sequence[float]] = (),
+                   via_mm: Sequence[Sequence[float]] = (),
                    lift_radius_mm: float = 30.0) -> ActionRecord:
         """Grasp the cable nearest ``pick_mm``, carry it to ``place_mm``, release, settle.
 
@@ -539,6 +540,8 @@ class CableSim:
             pick_mm, place_mm: (x, y) board mm.
             fixed_mm: points (x, y) mm where extra grippers hold the cable still during the
                 move (the nearest segment to each is pinned).
+            via_mm: points (x, y) mm the carry passes through, in order, on straight lines
+                (e.g. a cable end led through a tunnel along its axis).
             lift_radius_mm: the segments within this arc length of the grasp are lifted:
                 they pass over components while carried.
 
@@ -546,7 +549,8 @@ class CableSim:
             SimulationError: for a non-finite point.
         """
         for name, xy in (("pick_mm", pick_mm), ("place_mm", place_mm), *(
-                (f"fixed_mm[{k}]", f) for k, f in enumerate(fixed_mm))):
+                (f"fixed_mm[{k}]", f) for k, f in enumerate(fixed_mm)), *(
+                (f"via_mm[{k}]", v) for k, v in enumerate(via_mm))):
             if len(xy) != 2 or not np.isfinite(np.asarray(xy, dtype=np.float64)).all():
                 raise SimulationError(f"{name}: expected a finite (x, y), got {xy!r}")
         t0 = time.perf_counter()
@@ -582,17 +586,20 @@ class CableSim:
         self._set_lifted(lifted, True)
 
         target = np.asarray(place_mm, dtype=np.float64)
-        dist = float(np.hypot(*(target - start)))
         dt, speed = prm.dt_s, prm.carry_speed_mm_s
-        if dist > 0:
-            direction = (target - start) / dist
-            travelled = 0.0
-            while travelled < dist:
-                v = min(speed, (dist - travelled) / dt)
-                grip_body.velocity = _xy(direction * v)
-                self.step()
-                travelled += v * dt
-                released += self._release_strained(holds, strained)
+        leg_start = start
+        for leg_end in [*(np.asarray(v, dtype=np.float64) for v in via_mm), target]:
+            dist = float(np.hypot(*(leg_end - leg_start)))
+            if dist > 0:
+                direction = (leg_end - leg_start) / dist
+                travelled = 0.0
+                while travelled < dist:
+                    v = min(speed, (dist - travelled) / dt)
+                    grip_body.velocity = _xy(direction * v)
+                    self.step()
+                    travelled += v * dt
+                    released += self._release_strained(holds, strained)
+            leg_start = leg_end
         grip_body.velocity = (0.0, 0.0)
         grip_body.position = _xy(target)
         for _ in range(20):

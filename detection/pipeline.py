@@ -39,6 +39,7 @@ from detection.layout import (
     layout_free_from_shapes,
     layout_from_shapes,
 )
+from detection.stubs import tunnel_stubs
 from detection.trace import trace_mask
 
 FloatArray = npt.NDArray[np.float64]
@@ -398,7 +399,7 @@ class Detector:
         if not paths:
             return Failure(FailureReason.NO_CABLE, "the cable mask traced to no path")
         t = time.perf_counter_ns()
-        res = self._pick(paths, cable_mask, cache)
+        res = self._pick(img, paths, cable_mask, cache)
         times["path"] = _ms(t)
         times["total"] = _ms(t_all)
         if isinstance(res, Failure):
@@ -408,12 +409,13 @@ class Detector:
             return res
         return FrameDetection(layout=cache.layout, cable=res, times_ms=times)
 
-    def _pick(self, paths: list[Centreline], mask: npt.NDArray[np.bool_],
+    def _pick(self, img: U8Image, paths: list[Centreline], mask: npt.NDArray[np.bool_],
               cache: _Cache) -> Centreline | Failure:
         """Assemble the traced pieces (``detection.assemble``), choose the cable, map to mm.
 
         A piece end leaves the board when the cable mask reaches the searched board's edge
         within ``LEAVE_MM`` of it and the traced end is within ``LEAVE_EDGE_MM`` of the edge.
+        Stubs beyond tunnel mouths (``detection.stubs``) join the pieces.
         """
         layout = cache.layout
         pose = layout.pose
@@ -434,6 +436,9 @@ class Detector:
                 edge_mm = min(end_mm[0], size[0] - end_mm[0], end_mm[1], size[1] - end_mm[1])
                 leaves[k] = leaves[k] and float(edge_mm) <= LEAVE_EDGE_MM
             pieces.append(Piece(mm, p.confidence, leaves))
+        pieces += [Piece(stub, 0.5) for stub in tunnel_stubs(
+            img, cache.masks.exclude, cache.masks.roi, layout, self._color,
+            self._color in _CONTRAST_COLORS, [p.mm for p in pieces])]
         tunnels = [c.tunnel.entrances for c in layout.board.components if c.tunnel is not None]
         if self._open is None or self._open[0] is not layout:
             self._open = (layout, open_board(size, [c.outline() for c in layout.board.components]))

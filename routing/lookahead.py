@@ -7,12 +7,13 @@ only when the cable between it and the pick is long enough to reach the place po
 offers multi-edit candidates (drag a free cable end to the goal's end; move a whole wrong
 stretch between two fixed points at once; put the cable's point at 1/4, 1/2, 3/4 of its
 length onto the goal path's point at the same fraction), predicts each candidate's resulting
-cable with a model (:class:`PhysicsPredictor`: the cable simulator on the observed path, an
-upper bound; :class:`GeometricPredictor`: a rope model from the board geometry and the
-observed cable only; or :func:`predict_path`: follow-the-leader on the polyline, components
-ignored), encodes the
-prediction and executes the candidate whose predicted remaining modified-Levenshtein cost is
-lowest. Pure with respect to its inputs: it never touches the caller's simulation.
+cable with a model (:class:`PhysicsPredictor`: a coarse cable simulation on the observed
+path whose parameters differ from the world's, or with :func:`oracle_predictor` the world's
+own physics, an upper bound; :class:`GeometricPredictor`: a rope model from the board
+geometry and the observed cable only; or :func:`predict_path`: follow-the-leader on the
+polyline, components ignored), encodes the prediction and executes the candidate whose
+predicted remaining modified-Levenshtein cost is lowest. Pure with respect to its inputs:
+it never touches the caller's simulation.
 
 >>> path = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
 >>> predict_path(path, Move((30.0, 0.0), (30.0, 10.0), ())).round(1)[-1].tolist()
@@ -30,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from data.board import XY, BoardSpec, Circle, Rect, shape_outline
-from data.sim import CableSim
+from data.sim import CableSim, SimParams
 from data.sim_geometry import tunnel_geometry
 from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
@@ -59,8 +60,10 @@ class Move:
         label: where the move comes from: ``"paper"`` (a plan action), ``"free"`` (a plan
             action without holds), ``"end"`` (a free end dragged through the edits at that
             end), ``"stretch"`` (a wrong stretch between two fixed points moved as one),
-            ``"match"`` (a cable point put on the goal path's point at the same arc fraction).
+            ``"match"`` (a cable point put on the goal path's point at the same arc fraction),
+            ``"thread"`` (a free end led through a tunnel, :func:`thread_move`).
         edit: the plan edit's kind (``"replace"``, ``"remove"``, ``"insert"``) or ``"multi"``.
+        via_mm: (x, y) mm points the carry passes through on its way to the place point.
     """
 
     pick_mm: XY
@@ -68,10 +71,11 @@ class Move:
     holds_mm: tuple[XY, ...]
     label: str = "paper"
     edit: str = "multi"
+    via_mm: tuple[XY, ...] = ()
 
     def key(self) -> tuple[int, ...]:
         """Return the move rounded to ``SAME_MOVE_MM``: equal keys are the same move."""
-        pts = [self.pick_mm, self.place_mm, *sorted(self.holds_mm)]
+        pts = [self.pick_mm, *self.via_mm, self.place_mm, *sorted(self.holds_mm)]
         return tuple(round(c / SAME_MOVE_MM) for p in pts for c in p)
 
 
@@ -133,6 +137,45 @@ def next_paper_move(plan: Plan, current: Encoding,
         if free.key() not in failed:
             return free
     return moves[0]
+
+
+#: A threading move leads the cable end this far (mm) along the tunnel's axis before the
+#: mouth it goes in by, and lays it this far beyond the other mouth (the carried, lifted
+#: stretch is 30 mm long: the cable behind it is then drawn into the tunnel).
+THREAD_LEAD_MM = 15.0
+THREAD_BEYOND_MM = 45.0
+#: The gripper takes a free end this far (mm) from its tip.
+END_GRASP_MM = 5.0
+
+
+def thread_move(graph: RegionGraph, plan: Plan, current: Encoding) -> Move | None:
+    """Return a move threading a free end through the first goal tunnel the cable misses.
+
+    The paper's tunnel edit: the end with fewer goal elements between it and the tunnel is
+    taken, led to the mouth facing the rest of the goal, along the tunnel's axis through it,
+    and laid beyond the other mouth (the following plans put the freed elements back).
+    None when the cable already runs through every tunnel of the goal.
+    """
+    goal = plan.goal[::-1] if plan.reversed else plan.goal
+    have = {graph.tunnel(v).component_id for v in plan.current if graph.is_tunnel(v)}
+    path = current.path_mm
+    for j in range(len(goal) - 1):
+        a, b = goal[j], goal[j + 1]
+        if not (graph.is_tunnel(a) and graph.tunnel(a).twin == b) \
+                or graph.tunnel(a).component_id in have:
+            continue
+        pa, pb = np.asarray(graph.tunnel(a).xy), np.asarray(graph.tunnel(b).xy)
+        length = float(_cumlen(path)[-1])
+        if j < len(goal) - 2 - j:  # the start end: in by b's mouth, out by a's
+            pick, into, out = _point(path, END_GRASP_MM), pb, pa
+        else:  # the last end: in by a's mouth, out by b's
+            pick, into, out = _point(path, length - END_GRASP_MM), pa, pb
+        u = (out - into) / max(float(np.hypot(*(out - into))), 1e-9)
+        via = into - u * THREAD_LEAD_MM
+        place = out + u * THREAD_BEYOND_MM
+        return Move(pick, (float(place[0]), float(place[1])), (), "thread", "multi",
+                    ((float(via[0]), float(via[1])),))
+    return None
 
 
 # --- prediction ----------------------------------------------------------------------------
@@ -263,8 +306,13 @@ def multi_moves(graph: RegionGraph, plan: Plan, current: Encoding,
 
 #: Predictor: the cable after a move, from the cable before it ((N, 2) float64 mm each).
 Predictor = Callable[[FloatArray, Move], FloatArray]
-#: Segment length (mm) of the physics predictor's cable: coarser than the world's, cheaper.
-PREDICT_SEGMENT_MM = 10.0
+#: The ``lookahead`` planner's cable model: not the simulated world's physics (10 mm
+#: segments, ``SimParams()``) but a coarser cable with parameters set 20-50 % off the world's,
+#: as a model identified roughly on a real cable would be. ``oracle_predictor`` is the
+#: world's own physics: an upper bound of what a model buys.
+MODEL_SEGMENT_MM = 20.0
+MODEL_PARAMS = SimParams(friction_coeff=0.4, bend_stiffness=0.45, bend_damping=0.75,
+                         lifted_friction=0.15)
 #: Weight (per mm of mean distance to the goal path) of the shape term that breaks ties
 #: between candidates predicted to leave the same edit cost.
 SHAPE_WEIGHT = 1.0 / 1000.0
@@ -275,20 +323,28 @@ PLAN_CANDIDATES = 2
 
 
 class PhysicsPredictor:
-    """Predict a move's result with the cable simulator: a cable laid along the observed path.
+    """Predict a move's result with a cable simulation laid along the observed path.
 
-    The model's cable is coarser (``segment_mm``) than an observed one; the board is the
-    graph's. Pure with respect to the caller: each call builds its own simulation.
+    By default the model cable (``MODEL_SEGMENT_MM``, ``MODEL_PARAMS``) is coarser than the
+    world's and its parameters are off; the board is the graph's. Pure with respect to the
+    caller: each call builds its own simulation.
     """
 
-    def __init__(self, board: BoardSpec, segment_mm: float = PREDICT_SEGMENT_MM) -> None:
-        self.board, self.segment_mm = board, segment_mm
+    def __init__(self, board: BoardSpec, segment_mm: float = MODEL_SEGMENT_MM,
+                 params: SimParams = MODEL_PARAMS) -> None:
+        self.board, self.segment_mm, self.params = board, segment_mm, params
 
     def __call__(self, path: FloatArray, move: Move) -> FloatArray:
         """Return the predicted centreline: (M, 2) float64 board mm."""
-        sim = CableSim(self.board, path, segment_mm=self.segment_mm)
-        sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm))
+        sim = CableSim(self.board, path, segment_mm=self.segment_mm, params=self.params)
+        sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm),
+                       via_mm=list(move.via_mm))
         return sim.path_mm()
+
+
+def oracle_predictor(board: BoardSpec) -> PhysicsPredictor:
+    """Return a predictor with the simulated world's own physics (an upper bound)."""
+    return PhysicsPredictor(board, segment_mm=10.0, params=SimParams())
 
 
 def _resample(path: FloatArray, n: int) -> FloatArray:
@@ -520,10 +576,13 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
                     goal: Encoding) -> list[Move]:
     """Return the alternatives to the plan's next action.
 
-    Plan actions 2 to ``PLAN_CANDIDATES`` (with reachable holds), the end drags and stretch
-    moves of :func:`multi_moves`, and :func:`correspondence_moves` without holds.
+    Plan actions 2 to ``PLAN_CANDIDATES`` (with reachable holds), :func:`thread_move`, the
+    end drags and stretch moves of :func:`multi_moves`, and :func:`correspondence_moves`
+    without holds.
     """
     cands = paper_moves(plan, current)[1:PLAN_CANDIDATES]
+    thread = thread_move(graph, plan, current)
+    cands += [thread] if thread is not None else []
     cands += multi_moves(graph, plan, current, goal)
     cands += [m for m in correspondence_moves(plan, current, goal) if not m.holds_mm]
     return cands

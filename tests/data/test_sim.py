@@ -231,3 +231,21 @@ def test_gripper_drags_a_cable_hooked_on_a_peg_to_a_far_place() -> None:
     rec = sim.pick_place((50.0, 100.0), (60.0, 290.0))
     assert rec.place_error_mm < 3.0
     assert sim.overlaps() == []
+
+
+def test_a_carry_through_via_points_threads_a_free_end_through_a_tunnel() -> None:
+    board = _board(CLIP)
+    # A cable below the clip, parallel to it, its end left of the clip's left mouth.
+    path = np.array([[180.0 - 300.0 + k, 145.0] for k in range(0, 301, 5)])
+    place = (220.0 + 45.0, 100.0)
+    threaded = []
+    for via in ([(180.0 - 15.0, 100.0)], []):
+        sim = CableSim(board, path)
+        end = sim.path_mm()[-1]
+        sim.pick_place((float(end[0]) - 5.0, float(end[1])), place, via_mm=via)
+        threaded.append(sim.threaded_tunnels())
+        assert sim.overlaps() == []
+    # led to the mouth and along the axis it goes through; carried straight it goes over
+    assert threaded == [("C01",), ()]
+    with pytest.raises(SimulationError, match=r"via_mm\[0\]"):
+        CableSim(board, path).pick_place((100.0, 145.0), place, via_mm=[(np.nan, 1.0)])

@@ -19,10 +19,12 @@ from routing.lookahead import (
     choose_move,
     correspondence_moves,
     next_paper_move,
+    oracle_predictor,
     paper_moves,
     predict_path,
     reachable_holds,
     shape_distance,
+    thread_move,
 )
 from routing.planner import plan
 
@@ -123,7 +125,7 @@ def test_physics_lookahead_move_reaches_the_goal_in_the_simulator() -> None:
     cur = encode_path(g, sim.path_mm())
     goal = encode_path(g, _line(180.0))
     p = plan(g, cur, goal)
-    choice = choose_move(g, p, cur, goal, predict=PhysicsPredictor(g.board))
+    choice = choose_move(g, p, cur, goal, predict=oracle_predictor(g.board))
     assert choice is not None
     assert choice.candidates > 1
     assert choice.predicted_cost < p.cost
@@ -139,7 +141,7 @@ def test_geometric_prediction_wraps_a_peg_as_the_simulator_does() -> None:
     g = _graph(100.0)
     path, move = _line(110.0), Move((20.0, 110.0), (140.0, 30.0), ())
     geo = GeometricPredictor(g.board)(path, move)
-    physics = PhysicsPredictor(g.board)(path, move)
+    physics = oracle_predictor(g.board)(path, move)
     blind = predict_path(path, move)
     assert encode_path(g, geo).sequence == encode_path(g, physics).sequence
     assert encode_path(g, blind).sequence != encode_path(g, physics).sequence
@@ -179,3 +181,24 @@ def test_geometric_lookahead_chooses_a_move_that_works_in_the_simulator() -> Non
     m = choice.move
     sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm))
     assert plan(g, encode_path(g, sim.path_mm()), goal).cost < p.cost
+
+
+def test_thread_move_leads_a_free_end_through_the_missing_tunnel() -> None:
+    clip = {"id": "C01", "kind": "clip",
+            "shape": {"rect": {"center": [100, 100], "size": [40, 12], "angle_deg": 0}},
+            "tunnel": {"entrances": [[80, 100], [120, 100]]}}
+    g = build_graph(board_from_dict({"name": "t", "width_mm": 200, "height_mm": 200,
+                                     "components": [clip]}))
+    sim = CableSim(g.board, _line(150.0, 190.0, 120.0), seed=0)  # ends above the clip
+    cur = encode_path(g, sim.path_mm())
+    goal = encode_path(g, _line(100.0, 190.0, 20.0))  # through the clip
+    p = plan(g, cur, goal)
+    m = thread_move(g, p, cur)
+    assert m is not None and m.label == "thread"
+    assert math.dist(m.pick_mm, tuple(cur.path_mm[-1])) < 6.0  # the end that is nearer
+    (vx, vy), = m.via_mm
+    assert (vx, vy) == (120.0 + 15.0, 100.0)  # before the right mouth, on the axis
+    assert m.place_mm == (80.0 - 45.0, 100.0)  # beyond the left mouth
+    sim.pick_place(m.pick_mm, m.place_mm, via_mm=list(m.via_mm))
+    assert sim.threaded_tunnels() == ("C01",)
+    assert thread_move(g, plan(g, goal, goal), goal) is None  # nothing left to thread
