@@ -8,6 +8,7 @@ action in the simulator, settle, and repeat until the current sequence matches t
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import time
 import traceback
@@ -187,8 +188,11 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
                             PlannerKind.LOOKAHEAD_ORACLE: oracle_predictor}.get(
                                 exp.planner, PhysicsPredictor)(board)
     failed: set[tuple[int, ...]] = set()
+    # per sequence, the moves made from it that did not lower the cost (lookahead only)
+    tabu: dict[tuple[int, ...], set[tuple[str, int, int]]] = {}
     actions, success = 0, False
     prev: tuple[int, ...] | None = None
+    prev_cost = math.inf
     last: Move | None = None
     while True:
         current = observer.observe(sim)
@@ -203,8 +207,10 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
         row.setdefault("start_sequence", _text(current.sequence))
         t = time.perf_counter_ns()
         result = plan(graph, current, goal)
+        if last is not None and prev is not None and result.cost >= prev_cost:
+            tabu.setdefault(prev, set()).add(last.place_key())
         move, predicted, n_cand = _choose(exp.planner, graph, result, current, goal, failed,
-                                          predictor)
+                                          predictor, tabu.get(current.sequence, set()))
         routing_ms.append((time.perf_counter_ns() - t) / 1e6)
         if move is None:
             success = True
@@ -224,7 +230,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
             "predicted_cost": predicted, "candidates": n_cand, "routing_ms": routing_ms[-1],
             "sim_ms": rec.wall_ms, "settled": rec.settled,
             "place_error_mm": rec.place_error_mm})
-        prev, last = current.sequence, move
+        prev, last, prev_cost = current.sequence, move, result.cost
         actions += 1
     if keep_frames:
         res.frames.append((sim.path_mm(), None))
@@ -241,14 +247,14 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
 
 
 def _choose(planner: PlannerKind, graph: RegionGraph, result: Plan, current: Encoding,
-            goal: Encoding, failed: set[tuple[int, ...]], predictor: Predictor
-            ) -> tuple[Move | None, float | None, int]:
+            goal: Encoding, failed: set[tuple[int, ...]], predictor: Predictor,
+            tabu: set[tuple[str, int, int]]) -> tuple[Move | None, float | None, int]:
     """Return (move, predicted remaining cost, candidates scored) for the planner."""
     if result.done:
         return None, None, 0
     if planner is PlannerKind.PAPER:
         return next_paper_move(result, current, failed), None, 1
-    choice = choose_move(graph, result, current, goal, failed, predict=predictor)
+    choice = choose_move(graph, result, current, goal, failed, predict=predictor, tabu=tabu)
     if choice is None:
         return None, None, 0
     return choice.move, choice.predicted_cost, choice.candidates

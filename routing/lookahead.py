@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Collection
+from collections.abc import Callable, Collection, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +44,8 @@ FloatArray = npt.NDArray[np.float64]
 REACH_MARGIN = 1.05
 #: Two moves whose points all agree to this many mm are the same move.
 SAME_MOVE_MM = 5.0
+#: Place points (mm) that agree to this are one move in a revisited state (``place_key``).
+TABU_MM = 10.0
 #: Extra predicted cost of a candidate other than the first (the plan's next move).
 DEVIATE = 0.5
 #: Follow-the-leader passes between two fixed points.
@@ -78,14 +80,26 @@ class Move:
         pts = [self.pick_mm, *self.via_mm, self.place_mm, *sorted(self.holds_mm)]
         return tuple(round(c / SAME_MOVE_MM) for p in pts for c in p)
 
+    def place_key(self) -> tuple[str, int, int]:
+        """Return the move's label and place rounded to ``TABU_MM``.
+
+        The place comes from the goal, the pick from the cable: back in a state already seen
+        (the same sequence, the cable lying a little differently), the same move has the
+        same place key.
+        """
+        return (self.label, round(self.place_mm[0] / TABU_MM), round(self.place_mm[1] / TABU_MM))
+
 
 def _cumlen(path: FloatArray) -> FloatArray:
     out: FloatArray = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
     return out
 
 
-def arc_position(path: FloatArray, xy: XY) -> float:
-    """Return the arc length (mm) along ``path`` ((N, 2) float64 mm) of the point nearest xy."""
+def arc_position(path: FloatArray, xy: XY, cum: FloatArray | None = None) -> float:
+    """Return the arc length (mm) along ``path`` ((N, 2) float64 mm) of the point nearest xy.
+
+    ``cum``: the path's cumulative arc length, when the caller has it.
+    """
     a, b = path[:-1], path[1:]
     d = b - a
     ll = np.maximum((d * d).sum(axis=1), 1e-12)
@@ -93,31 +107,36 @@ def arc_position(path: FloatArray, xy: XY) -> float:
     t = np.clip(((p - a) * d).sum(axis=1) / ll, 0.0, 1.0)
     q = a + t[:, None] * d
     k = int(np.argmin(np.hypot(*(q - p).T)))
-    return float(_cumlen(path)[k] + t[k] * math.sqrt(ll[k]))
+    arc = _cumlen(path) if cum is None else cum
+    return float(arc[k] + t[k] * math.sqrt(ll[k]))
 
 
 def reachable_holds(path: FloatArray, pick: XY, place: XY,
-                    holds: Collection[XY | None]) -> tuple[XY, ...]:
+                    holds: Collection[XY | None], cum: FloatArray | None = None
+                    ) -> tuple[XY, ...]:
     """Return the holds whose cable to the pick (arc length) can reach the place point."""
-    s_pick = arc_position(path, pick)
+    arc = _cumlen(path) if cum is None else cum
+    s_pick = arc_position(path, pick, arc)
     out = []
     for h in holds:
         if h is None:
             continue
-        arc = abs(arc_position(path, h) - s_pick)
-        if arc >= REACH_MARGIN * math.dist(h, place):
+        if abs(arc_position(path, h, arc) - s_pick) >= REACH_MARGIN * math.dist(h, place):
             out.append(h)
     return tuple(out)
 
 
-def paper_moves(plan: Plan, current: Encoding) -> list[Move]:
-    """Return the plan's actions as moves, in plan order, each with its reachable holds."""
-    out = []
+def _paper_moves(plan: Plan, current: Encoding) -> Iterator[Move]:
+    """Yield the plan's actions as moves, in plan order, each with its reachable holds."""
     for a in plan.actions:
         holds = reachable_holds(current.path_mm, a.pick_mm, a.place_mm,
-                                (a.fixed_before_mm, a.fixed_after_mm))
-        out.append(Move(a.pick_mm, a.place_mm, holds, "paper", a.kind.value))
-    return out
+                                (a.fixed_before_mm, a.fixed_after_mm), current.arc_mm)
+        yield Move(a.pick_mm, a.place_mm, holds, "paper", a.kind.value)
+
+
+def paper_moves(plan: Plan, current: Encoding) -> list[Move]:
+    """Return the plan's actions as moves, in plan order, each with its reachable holds."""
+    return list(_paper_moves(plan, current))
 
 
 def next_paper_move(plan: Plan, current: Encoding,
@@ -126,12 +145,12 @@ def next_paper_move(plan: Plan, current: Encoding,
 
     After every plan action failed, the first one without holds; None when the plan is done.
     """
-    moves = paper_moves(plan, current)
-    if not moves:
+    if not plan.actions:
         return None
-    for m in moves:
+    for m in _paper_moves(plan, current):  # lazily: usually the first is taken
         if m.key() not in failed:
             return m
+    moves = paper_moves(plan, current)
     for m in moves:
         free = Move(m.pick_mm, m.place_mm, (), "free", m.edit)
         if free.key() not in failed:
@@ -590,19 +609,23 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
 
 def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
                 failed: Collection[tuple[int, ...]] = (), *,
-                predict: Predictor | None = None) -> Choice | None:
+                predict: Predictor | None = None,
+                tabu: Collection[tuple[str, int, int]] = ()) -> Choice | None:
     """Return the move predicted to leave the lowest cost (None when done).
 
     Candidates: the paper's move (:func:`next_paper_move`) and :func:`candidate_moves`. The
     lowest predicted remaining modified-Levenshtein cost wins, ties broken by
     ``SHAPE_WEIGHT`` times the predicted cable's mean distance (mm) to the goal path, then
     by order (the paper's move first). When no candidate is predicted to lower the cost, the
-    paper's move. Moves already seen to change nothing are skipped; a move predicted to
-    reach the goal is taken at once.
+    paper's move. Moves already seen to change nothing are skipped, and so are the moves
+    whose ``place_key`` is in ``tabu``; a move predicted to reach the goal is taken at once.
 
     Args:
         predict: the model of a move's result; default :func:`predict_path` (geometric,
             components ignored); :class:`PhysicsPredictor` simulates it.
+        tabu: place keys of moves that were executed from this same sequence before and did
+            not lower the cost: experience overrules the model (a model that is wrong about
+            a move in a state is wrong about it again, and the loop would cycle).
     """
     if plan.done:
         return None
@@ -612,10 +635,13 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         return None
     gpath, _ = _goal_path(plan, goal)
     seen: set[tuple[int, ...]] = set(failed)
-    best = Choice(first, plan.cost, 0)
+    cands = [m for m in [first, *candidate_moves(graph, plan, current, goal)]
+             if m.place_key() not in tabu]
+    fallback = cands[0] if cands else first
+    best = Choice(fallback, plan.cost, 0)
     best_score = math.inf
     n = 0
-    for m in [first, *candidate_moves(graph, plan, current, goal)]:
+    for m in cands:
         k = m.key()
         if k in seen:
             continue
@@ -631,5 +657,5 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         if raw == 0:
             break
     if best.predicted_cost >= plan.cost:  # nothing is predicted to help: the paper's move
-        best = Choice(first, plan.cost, 0)
+        best = Choice(fallback, plan.cost, 0)
     return Choice(best.move, best.predicted_cost, n)

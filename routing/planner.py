@@ -99,7 +99,13 @@ class _Points:
 
     def __init__(self, graph: RegionGraph, seq: Sequence, enc: Encoding | None) -> None:
         self.graph, self.seq, self.enc = graph, seq, enc
-        if enc is not None:
+        if enc is not None and len(enc.path_mm) > 1:
+            # enc.element_point for every element at once
+            cum, path = enc.arc_mm, enc.path_mm
+            s = np.clip(0.5 * (enc.spans_mm[:, 0] + enc.spans_mm[:, 1]), 0.0, float(cum[-1]))
+            self._at = list(zip(np.interp(s, cum, path[:, 0]).tolist(),
+                                np.interp(s, cum, path[:, 1]).tolist(), strict=True))
+        elif enc is not None:
             self._at = [enc.element_point(k) for k in range(len(seq))]
         else:
             self._at = [_vertex_point(graph, seq, k) for k in range(len(seq))]

@@ -202,3 +202,22 @@ def test_thread_move_leads_a_free_end_through_the_missing_tunnel() -> None:
     sim.pick_place(m.pick_mm, m.place_mm, via_mm=list(m.via_mm))
     assert sim.threaded_tunnels() == ("C01",)
     assert thread_move(g, plan(g, goal, goal), goal) is None  # nothing left to thread
+
+
+def test_a_move_in_the_tabu_of_a_state_is_not_chosen_again() -> None:
+    g = _graph(40.0, 100.0, 160.0)
+    cur = encode_path(g, _line(20.0))
+    goal = encode_path(g, _line(180.0))
+    p = plan(g, cur, goal)
+    model = GeometricPredictor(g.board)
+    first = choose_move(g, p, cur, goal, predict=model)
+    assert first is not None
+    again = choose_move(g, p, cur, goal, predict=model, tabu={first.move.place_key()})
+    assert again is not None
+    assert again.move.place_key() != first.move.place_key()
+    # the place key ignores where the cable is picked: the same move from a cable lying
+    # a few mm differently
+    moved = Move((first.move.pick_mm[0] + 7.0, first.move.pick_mm[1]), first.move.place_mm,
+                 (), first.move.label)
+    assert moved.place_key() == first.move.place_key()
+    assert moved.key() != first.move.key()
