@@ -184,9 +184,13 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
     observer = _Observer(board, graph, exp.perception, rng)
     row["goal_sequence"] = _text(goal.sequence)
     routing_ms: list[float] = []
-    predictor: Predictor = {PlannerKind.LOOKAHEAD_GEO: GeometricPredictor,
-                            PlannerKind.LOOKAHEAD_ORACLE: oracle_predictor}.get(
-                                exp.planner, PhysicsPredictor)(board)
+    predictor: Predictor
+    if exp.planner is PlannerKind.LOOKAHEAD_GEO:
+        predictor = GeometricPredictor(board)
+    elif exp.planner is PlannerKind.LOOKAHEAD_ORACLE:
+        predictor = oracle_predictor(board)
+    else:
+        predictor = PhysicsPredictor(board)
     failed: set[tuple[int, ...]] = set()
     # per sequence, the moves made from it that did not lower the cost (lookahead only)
     tabu: dict[tuple[int, ...], set[tuple[str, int, int]]] = {}

@@ -108,21 +108,22 @@ def test_one_known_action_reaches_the_goal() -> None:
 
 
 
-def test_geometric_lookahead_runs_on_the_same_experiments(tmp_path: Path,
-                                                           capsys: pytest.CaptureFixture[str]
-                                                           ) -> None:
-    assert parse_planners("paper,lookahead-geo") == [PlannerKind.PAPER,
-                                                     PlannerKind.LOOKAHEAD_GEO]
-    out = tmp_path / "geo"
+@pytest.mark.parametrize("other", [PlannerKind.LOOKAHEAD_GEO, PlannerKind.LOOKAHEAD_ORACLE])
+def test_other_lookaheads_run_on_the_same_experiments(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str],
+                                                      other: PlannerKind) -> None:
+    name = other.value
+    assert parse_planners(f"paper,{name}") == [PlannerKind.PAPER, other]
+    out = tmp_path / "other"
     assert main(["simulate", "--experiments", "2", "--seed", "1", "--out", str(out),
-                 "--planner", "paper,lookahead-geo", "--max-actions", "3"]) == 0
+                 "--planner", f"paper,{name}", "--max-actions", "3"]) == 0
     rows = pq.read_table(out / "experiments.parquet").to_pylist()
     by = {(r["planner"], r["experiment"]): r for r in rows}
     for k in range(2):
-        assert by[("paper", k)]["start_sequence"] == by[("lookahead-geo", k)]["start_sequence"]
-        assert by[("lookahead-geo", k)]["error"] is None
+        assert by[("paper", k)]["start_sequence"] == by[(name, k)]["start_sequence"]
+        assert by[(name, k)]["error"] is None
     summary = json.loads((out / "summary.json").read_text())
-    geo = summary["planners"]["lookahead-geo"]
-    assert summary["lookahead_geo_over_paper_mean_actions"] == pytest.approx(
-        geo["mean_actions"] / summary["planners"]["paper"]["mean_actions"])
-    assert "lookahead_geo/paper" in capsys.readouterr().out
+    key = name.replace("-", "_")
+    assert summary[f"{key}_over_paper_mean_actions"] == pytest.approx(
+        summary["planners"][name]["mean_actions"] / summary["planners"]["paper"]["mean_actions"])
+    assert f"{key}/paper" in capsys.readouterr().out

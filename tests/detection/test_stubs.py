@@ -48,7 +48,8 @@ def test_an_end_just_past_a_tunnel_is_traced_through_it(seed: int) -> None:
     seq = encode_path(GRAPH, res.cable.points_mm).sequence
     assert seq in (truth, truth[::-1])
     tunnel = {v for v in truth if GRAPH.is_tunnel(v)}
-    assert len(tunnel) == 2 and tunnel <= set(seq)
+    assert len(tunnel) == 2
+    assert tunnel <= set(seq)
     ends = res.cable.points_mm[[0, -1]]
     assert float(np.hypot(*(ends - tip).T).min()) < 4.0  # the stub's tip, not the mouth
 

@@ -14,7 +14,6 @@ from routing.graph import build_graph
 from routing.lookahead import (
     GeometricPredictor,
     Move,
-    PhysicsPredictor,
     arc_position,
     choose_move,
     correspondence_moves,
@@ -194,7 +193,8 @@ def test_thread_move_leads_a_free_end_through_the_missing_tunnel() -> None:
     goal = encode_path(g, _line(100.0, 190.0, 20.0))  # through the clip
     p = plan(g, cur, goal)
     m = thread_move(g, p, cur)
-    assert m is not None and m.label == "thread"
+    assert m is not None
+    assert m.label == "thread"
     assert math.dist(m.pick_mm, tuple(cur.path_mm[-1])) < 6.0  # the end that is nearer
     (vx, vy), = m.via_mm
     assert (vx, vy) == (120.0 + 15.0, 100.0)  # before the right mouth, on the axis
