@@ -367,13 +367,24 @@ def draw_cable(img: F32, path_px: FloatArray, radius_px: FloatArray,
         p0, p1 = pts[sidx], pts[sidx + 1]
         d01 = p1 - p0
         rel_x, rel_y = gx - p0[..., 0], gy - p0[..., 1]
-        tt = np.clip((rel_x * d01[..., 0] + rel_y * d01[..., 1])
-                     / np.maximum(d01[..., 0] ** 2 + d01[..., 1] ** 2, 1e-12), 0.0, 1.0)
+        seg_len = np.maximum(np.hypot(d01[..., 0], d01[..., 1]), 1e-6)
+        t_raw = (rel_x * d01[..., 0] + rel_y * d01[..., 1]) / (seg_len * seg_len)
+        tt = np.clip(t_raw, 0.0, 1.0)
         vx_px = rel_x - tt * d01[..., 0]
         vy_px = rel_y - tt * d01[..., 1]
         r = rad[sidx] + (rad[sidx + 1] - rad[sidx]) * tt
         dist = np.hypot(vx_px, vy_px)
         alpha = np.clip(r + 0.5 - dist, 0.0, 1.0).astype(np.float32)
+        # The cable's two ends are cut flat at the centreline's ends (a round cap would
+        # make the drawn cable longer than the true one by a radius at each end).
+        beyond = np.full_like(dist, -1.0)  # signed distance (px) past an end, along it
+        if i0 == 0:
+            first = sidx == 0
+            beyond[first] = -t_raw[first] * seg_len[first]
+        if i1 == len(path_px) - 1:
+            last = sidx == len(pts) - 2
+            beyond[last] = np.maximum(beyond[last], (t_raw[last] - 1.0) * seg_len[last])
+        alpha *= np.clip(0.5 - beyond, 0.0, 1.0).astype(np.float32)
         if idx > 0:  # the shared first segment belongs to the piece below
             alpha[sidx == 0] = 0.0
         vx, vy = vx_px / r, vy_px / r
@@ -394,9 +405,15 @@ def cable_shadow(img: F32, path_px: FloatArray, radius_px: FloatArray, offset_px
     """Darken the (H, W, 3) float32 image in place under the cable's soft shadow."""
     H, W = img.shape[:2]
     m = np.zeros((H, W), np.uint8)
-    pts = np.rint((path_px + offset_px) * 16).astype(np.int32)
-    cv2.polylines(m, [pts], False, 255, max(1, round(2 * float(np.mean(radius_px)))),
-                  cv2.LINE_AA, shift=4)
+    r = float(np.mean(radius_px))
+    # The polyline's round caps reach a radius beyond its ends: trim it by that, so the
+    # shadow ends where the cable's flat-cut ends do.
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path_px, axis=0).T))])
+    s = np.linspace(min(r, cum[-1] / 2), max(cum[-1] - r, cum[-1] / 2), len(path_px))
+    trimmed = np.stack([np.interp(s, cum, path_px[:, 0]), np.interp(s, cum, path_px[:, 1])],
+                       axis=1)
+    pts = np.rint((trimmed + offset_px) * 16).astype(np.int32)
+    cv2.polylines(m, [pts], False, 255, max(1, round(2 * r)), cv2.LINE_AA, shift=4)
     soft = cv2.GaussianBlur(m, (0, 0), max(1.0, 0.6 * float(np.mean(radius_px))))
     img *= (1.0 - strength * soft.astype(np.float32) / 255.0)[..., None]
 

@@ -193,6 +193,21 @@ def test_visible_mask_follows_the_cable_and_hides_under_tunnels(board: BoardSpec
         assert not scene.visible[cy, cx]
 
 
+def test_cable_ends_are_cut_flat_at_the_true_ends(board: BoardSpec) -> None:
+    # A straight cable across open board: no drawn pixel lies beyond either end of the true
+    # centreline (a round cap would reach a radius, 3-6 px here, beyond it).
+    path = np.stack([np.linspace(60.0, 320.0, 53), np.full(53, 60.0)], axis=1)
+    scene = render_scene(board, np.random.default_rng(4), path_mm=path, difficulty=0.0)
+    ys, xs = np.nonzero(scene.visible)
+    pix = np.stack([xs, ys], axis=1).astype(np.float64)
+    for end, inner in ((scene.path_px[0], scene.path_px[1]),
+                       (scene.path_px[-1], scene.path_px[-2])):
+        out = (end - inner) / np.hypot(*(end - inner))
+        beyond = (pix - end) @ out
+        assert float(beyond.max()) <= 1.0
+        assert float(beyond.max()) >= -1.0  # and the cable does reach its end
+
+
 def test_cable_colour_shows_in_the_image(board: BoardSpec) -> None:
     scene = render_scene(board, np.random.default_rng(6), size=(640, 480), color="red",
                          difficulty=0.0)
