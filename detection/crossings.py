@@ -6,14 +6,19 @@ three cables over one blob give several, a hole from an occluder gives a small r
 cluster is one *crossing region*: the union of discs around its junctions, of radius the
 distance transform there (the blob's half size) plus ``trim_factor`` cable widths. The skeleton
 inside a region is thrown away; every edge that leaves it is an *arm*, anchored where it leaves
-the region, with its direction fitted outside the region. All arms of a region are paired at
-once, by the least total bending energy (the squared turns from each arm's heading onto the
-chord between the anchors and off it into the other arm) plus a width term; an arm may stay
-unpaired (a cable ends in the blob, or a T). The two ends of one edge (a loop of cable through
-its own crossing) are never paired with each other when the region has other arms, so the
-loop's cable passes the crossing twice. A shallow self-crossing that thinning splits into a
-*lens* (two 3-way junctions joined by the loop and by the stretch the two passes share) is
-resolved first, as one cable along the shared stretch, round the loop and along it again.
+the region, with its direction (and curvature) fitted outside the region. Two 3-way junctions
+a few widths apart are the halves of one X only when their other arms splay away from each
+other; otherwise the edge between them is a cable between two crossings, each paired on its
+own. All arms of a region are paired at once, by the least total bending energy (the squared
+turns from each arm's heading onto the chord between the anchors and off it into the other
+arm, the chord expected turned by a bending arm's curvature) plus a width term; an arm may stay
+unpaired (a cable ends in the blob, or a T). An edge much wider than the arms around it,
+between two odd regions or from a Y to an end, carries two cables side by side: two lanes.
+The two ends of one edge (a loop of cable through its own crossing) are never paired with each
+other when the region has other arms, so the loop's cable passes the crossing twice. A shallow
+self-crossing that thinning splits into a *lens* (two 3-way junctions joined by the loop and
+by the stretch the two passes share) is resolved first, as one cable along the shared
+stretch, round the loop and along it again.
 Coordinates are ``rc`` (row, col) pixels, float64.
 """
 
@@ -25,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from detection.skeleton import JUNCTION, SkeletonGraph, edge_halfwidth, oriented
+from detection.skeleton import END, JUNCTION, SkeletonGraph, edge_halfwidth, oriented
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -48,6 +53,12 @@ LENS_WIDTH_RATIO = 0.75
 #: The weight of the squared log width ratio of two arms in their pairing cost.
 WIDTH_WEIGHT = 4.0
 
+#: An edge at least this much wider than the arms around it carries two cables side by side.
+SHARED_WIDTH_RATIO = 1.3
+
+#: The largest turn (rad) that an arm's curvature may bring to the chord of a pairing.
+MAX_CURVE_TURN = 0.4
+
 #: Regions with more arms than this are paired greedily instead of exactly.
 MAX_EXACT_ARMS = 10
 
@@ -61,12 +72,15 @@ class ArmGeom:
         out_dir: (2,) float64 unit rc direction away from the region along the arm.
         trim_px: arc length (px) of the edge cut at this end.
         halfwidth: the arm's half width, px (median distance transform along its edge).
+        curvature: signed curvature (1/px) of the arm beyond the anchor, going away from the
+            region (positive turning from +row towards +col); 0 when the arm is too short.
     """
 
     anchor: FloatArray
     out_dir: FloatArray
     trim_px: float
     halfwidth: float
+    curvature: float = 0.0
 
 
 @dataclass
@@ -79,6 +93,8 @@ class Resolution:
         conf: lane -> the confidence (0.5-1) of its region's pairing.
         dropped: ids of the edges inside regions (removed from the graph).
         lanes: edge id -> how many cables run along it (1, or 2 on a shared edge).
+        sided: the shared edges whose lanes are known by side (each end a Y of three arms, or
+            a free end), so that each lane can be moved onto its cable's centre.
     """
 
     link: dict[Lane, Lane]
@@ -86,6 +102,7 @@ class Resolution:
     conf: dict[Lane, float]
     dropped: set[int]
     lanes: dict[int, int]
+    sided: set[int]
 
 
 def arclen(rc: FloatArray) -> FloatArray:
@@ -118,16 +135,34 @@ def fit_direction(pts: FloatArray) -> FloatArray:
     return np.asarray(d, np.float64)
 
 
-def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray) -> float:
+def rotate(v: FloatArray, theta: float) -> FloatArray:
+    """Return the 2-vector ``v`` turned by ``theta`` rad (from its first axis to its second)."""
+    c, s = float(np.cos(theta)), float(np.sin(theta))
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+
+
+def signed_angle(a: FloatArray, b: FloatArray) -> float:
+    """Return the angle turning 2-vector ``a`` onto ``b``, rad, -pi..pi (sign as ``rotate``)."""
+    return float(np.arctan2(a[0] * b[1] - a[1] * b[0], float(np.dot(a, b))))
+
+
+def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
+              k0: float = 0.0, k1: float = 0.0) -> float:
     """Return the bending (rad^2) of going from a0 heading h0 to a1, arriving heading h1.
 
     The sum of the squared turns onto the chord and off it approximates the bending energy
-    of the smooth curve that joins the two.
+    of the smooth curve that joins the two. With the signed curvatures ``k0`` and ``k1``
+    (1/px, in the direction of travel) of the cable before a0 and after a1, a cable that
+    keeps bending expects the chord turned by half its turn along it (an arc's chord), up to
+    ``MAX_CURVE_TURN`` at either end.
     """
     chord = a1 - a0
-    if float(np.hypot(*chord)) < 1.0:
+    length = float(np.hypot(*chord))
+    if length < 1.0:
         return angle(h0, h1) ** 2
-    return angle(h0, chord) ** 2 + angle(chord, h1) ** 2
+    t0 = float(np.clip(0.5 * k0 * length, -MAX_CURVE_TURN, MAX_CURVE_TURN))
+    t1 = float(np.clip(0.5 * k1 * length, -MAX_CURVE_TURN, MAX_CURVE_TURN))
+    return angle(rotate(h0, t0), chord) ** 2 + angle(chord, rotate(h1, -t1)) ** 2
 
 
 def width_cost(hw_a: float, hw_b: float) -> float:
@@ -167,6 +202,21 @@ def matchings(k: int, forbid: set[frozenset[int]]) -> list[list[tuple[int, int]]
 def _radius(g: SkeletonGraph, n: int, hw: float, trim_factor: float) -> float:
     """Return the cut radius around junction ``n``, px: its blob's half size plus a margin."""
     return g.nodes[n].halfwidth + trim_factor * hw
+
+
+def _splays(g: SkeletonGraph, eid: int, hw: float) -> bool:
+    """Return whether the other arms at both ends of edge ``eid`` point away from its far end.
+
+    So do the arms of an X that thinning split in two along ``eid``; an edge that is a cable
+    between two crossings has, at each end, the other cable crossing it, one arm pointing back.
+    """
+    e = g.edges[eid]
+    for n, far in ((e.u, e.v), (e.v, e.u)):
+        away = g.nodes[n].rc - g.nodes[far].rc
+        for i, side in g.incident(n):
+            if i != eid and float(np.dot(_arm_dir(g, i, side, hw), away)) <= 0.0:
+                return False
+    return True
 
 
 def find_regions(g: SkeletonGraph, *, trim_factor: float, merge_factor: float,
@@ -212,8 +262,10 @@ def find_regions(g: SkeletonGraph, *, trim_factor: float, merge_factor: float,
         others = [edge_halfwidth(g, g.edges[i]) for n in (e.u, e.v) for i in inc[n] if i != eid]
         hw = float(np.median(others)) if others else default_hw
         thick = bool(others) and edge_halfwidth(g, e) > 1.2 * hw
+        # Two 3-way junctions a few widths apart are the halves of an X only when their arms
+        # splay out: an edge that is a cable between two crossings has an arm turning back.
         split_x = deg[e.u] == 3 and deg[e.v] == 3 and (
-            length < merge_factor * 2.0 * hw * (2.0 if thick else 1.0))
+            length < merge_factor * 2.0 * hw * (2.0 if thick else 1.0)) and _splays(g, eid, hw)
         odd_near = (deg[e.u] % 2 == 1 or deg[e.v] % 2 == 1) and length < 2.0 * 2.0 * hw
         if length < rad[e.u] + rad[e.v] or split_x or odd_near:
             parent[root(e.u)] = root(e.v)
@@ -260,7 +312,21 @@ def _cut_arm(g: SkeletonGraph, arm: Arm, centres: FloatArray, radii: FloatArray,
     seg = pts[(s >= trim) & (s <= max(stop, trim + 2.0))]
     if len(seg) < 2:
         seg = pts[i:] if len(pts) - i >= 2 else pts
-    return ArmGeom(anchor=pts[i], out_dir=fit_direction(seg), trim_px=trim, halfwidth=hw)
+    return ArmGeom(anchor=pts[i], out_dir=fit_direction(seg), trim_px=trim, halfwidth=hw,
+                   curvature=_curvature(pts[(s >= trim) & (s <= trim + 2.0 * fit_len)], hw))
+
+
+def _curvature(pts: FloatArray, hw: float) -> float:
+    """Return the signed curvature (1/px) of (K, 2) ordered points: the turn between halves.
+
+    Zero when the points span less than three widths: the turn would be mostly noise.
+    """
+    s = arclen(pts)
+    if len(pts) < 6 or float(s[-1]) < 6.0 * hw:
+        return 0.0
+    mid = float(s[-1]) / 2.0
+    a, b = pts[s <= mid], pts[s >= mid]
+    return signed_angle(fit_direction(a), fit_direction(b)) / mid
 
 
 def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom],
@@ -277,7 +343,8 @@ def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom],
     cost = np.full((k, k), np.inf)
     for i, j in itertools.combinations(range(k), 2):
         gi, gj = gs[i], gs[j]
-        c = turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir)
+        c = turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir, -gi.curvature,
+                      gj.curvature)
         cost[i, j] = cost[j, i] = c + width_cost(hws[i], hws[j])
     if k > MAX_EXACT_ARMS:
         return _greedy(arms, cost, forbid), 0.5
@@ -313,25 +380,61 @@ def _greedy(arms: list[Lane], cost: FloatArray, forbid: set[frozenset[int]]) -> 
     return out
 
 
+def _arm_dir(g: SkeletonGraph, eid: int, side: int, hw: float) -> FloatArray:
+    """Return the direction (rc, not unit) from an edge's end node to a point along it.
+
+    The point is two half widths beyond the node's blob, at most half-way along the edge.
+    """
+    n = g.edges[eid].end_node(side)
+    pts = oriented(g.edges[eid], side)
+    s = arclen(pts)
+    reach = min(float(s[-1]) / 2.0, g.nodes[n].halfwidth + 2.0 * hw)
+    out: FloatArray = pts[min(int(np.searchsorted(s, reach)), len(pts) - 1)] - g.nodes[n].rc
+    return out
+
+
+def _is_y(g: SkeletonGraph, arms: list[Arm], eid: int) -> bool:
+    """Return whether a region of three arms is a Y into edge ``eid``: both others head back."""
+    if len(arms) != 3 or sum(a[0] == eid for a in arms) != 1:
+        return False
+    hw = edge_halfwidth(g, g.edges[eid])
+    band = unit(next(_arm_dir(g, *a, hw) for a in arms if a[0] == eid))
+    return all(float(np.dot(unit(_arm_dir(g, *a, hw)), band)) < -0.5 for a in arms if a[0] != eid)
+
+
 def _shared_edges(g: SkeletonGraph, regions: list[list[int]], internal: set[int]) -> set[int]:
-    """Return the edges two cables share: between two odd regions, twice their arms' width."""
+    """Return the edges two cables share: wider than the arms around them.
+
+    Such an edge joins two odd regions (two cables lying along each other between two
+    crossings), or runs from a Y (two cables coming together at a shallow angle) to an end
+    (the two go on side by side to the border, or to their tips).
+    """
     region_of = {n: i for i, reg in enumerate(regions) for n in reg}
-    arms_of: dict[int, list[int]] = {}
+    arms_of: dict[int, list[Arm]] = {}
     for eid, e in g.edges.items():
         if eid in internal:
             continue
-        for n in (e.u, e.v):
-            if n in region_of:
-                arms_of.setdefault(region_of[n], []).append(eid)
+        for side in (0, 1):
+            r = region_of.get(e.end_node(side))
+            if r is not None:
+                arms_of.setdefault(r, []).append((eid, side))
     out = set()
     for eid, e in g.edges.items():
         ru, rv = region_of.get(e.u), region_of.get(e.v)
-        if eid in internal or ru is None or rv is None or ru == rv:
+        if eid in internal or ru == rv or (ru is None and g.nodes[e.u].kind != END) or (
+                rv is None and g.nodes[e.v].kind != END):
             continue
-        if len(arms_of[ru]) % 2 == 0 or len(arms_of[rv]) % 2 == 0:
+        ends = [r for r in (ru, rv) if r is not None]
+        if any(len(arms_of[r]) % 2 == 0 for r in ends):
             continue
-        others = [edge_halfwidth(g, g.edges[i]) for r in (ru, rv) for i in arms_of[r] if i != eid]
-        if others and edge_halfwidth(g, e) > 1.5 * float(np.median(others)):
+        others = [edge_halfwidth(g, g.edges[a[0]]) for r in ends for a in arms_of[r]
+                  if a[0] != eid]
+        if not others:
+            continue
+        # Towards an end, only a Y: a single cable that thickens to its end (a blob, the
+        # border) has a plain crossing or a stub at its other end.
+        if edge_halfwidth(g, e) > SHARED_WIDTH_RATIO * float(np.median(others)) and (
+                len(ends) == 2 or _is_y(g, arms_of[ends[0]], eid)):
             out.add(eid)
     return out
 
@@ -466,7 +569,7 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
                                           merge_factor=merge_factor, default_hw=default_hw)
     double = _shared_edges(g, regions, internal)
     res = Resolution(link={}, geoms={}, conf={}, dropped=set(internal),
-                     lanes={eid: 2 if eid in double else 1 for eid in g.edges})
+                     lanes={eid: 2 if eid in double else 1 for eid in g.edges}, sided=set(double))
     done = _resolve_lenses(g, regions, rad, internal | double, res, fit_factor)
     for region in regions:
         if region[0] in done:
@@ -490,6 +593,8 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
                 continue
             res.geoms[arm] = geom
             kept += [(arm[0], arm[1], c) for c in range(res.lanes[arm[0]])]
+        if len(arms) != 3:  # beyond a Y, a cable may cross over before it takes its lane
+            res.sided -= {a[0] for a in arms}
         if len(kept) < 2:
             continue
         pairs, conf = _pair(kept, res.geoms, double)

@@ -2,8 +2,10 @@
 
 After mBEST (Choi et al., 2023): at a junction the branches are paired so that the total
 bending is least, so each cable goes straight through the crossings, and a cable crossing
-itself stays one path. End points whose positions and directions line up are bridged, so a
-cable hidden under a tunnel or a component comes back whole.
+itself stays one path. Two cables lying side by side on one stretch of skeleton each get a
+lane, moved onto their own centre. End points whose positions and directions line up are
+bridged, so a cable hidden under a tunnel or a component comes back whole; a cable leaving the
+image at a shallow angle is followed straight on to where its centre leaves.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
 
 from data.types import Centreline
-from detection.crossings import Arm, Lane, resolve
+from detection.crossings import Lane, resolve
 from detection.crossings import angle as _angle
 from detection.crossings import arclen as _arclen
 from detection.crossings import fit_direction as _fit_direction
@@ -26,7 +28,6 @@ from detection.skeleton import (
     build_graph,
     clean_and_skeletonise,
     edge_halfwidth,
-    oriented,
     simplify,
 )
 
@@ -118,6 +119,8 @@ def trace_mask(
         if not pc.closed:
             pc.rc = _extend_to_tips(pc.rc, clean, g)
         for run in _inside_runs(pc, pad, h, w):
+            if pad > 0:
+                run.rc = _border_ends(run.rc, clean, g, pad, h, w)
             cl = _centreline(run, g, p, pad)
             if cl is not None and cl.length_px >= p.min_length_px:
                 out.append(cl)
@@ -157,10 +160,15 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
                   merge_factor=p.merge_factor, default_hw=default_hw)
     geoms, link, conf_at = res.geoms, res.link, res.conf
 
-    def kept(arm_in: Arm) -> FloatArray:
-        """Points of the edge entered at ``arm_in``, cut where it leaves crossing regions."""
-        eid, side = arm_in
-        pts = oriented(g.edges[eid], side)
+    def kept(lane: Lane) -> FloatArray:
+        """Points of the lane's edge entered at its end, cut where it leaves crossing regions."""
+        eid, side, copy = lane
+        arm_in = (eid, side)
+        pts = g.edges[eid].rc
+        if res.lanes.get(eid, 1) == 2 and eid in res.sided:
+            pts = _lane_offset(g, pts, copy, [geoms[link[q][:2]].halfwidth
+                                              for q in (lane, (eid, 1 - side, copy)) if q in link])
+        pts = pts if side == 0 else pts[::-1]
         s = _arclen(pts)
         t0 = geoms[arm_in].trim_px if arm_in in geoms else 0.0
         far = (eid, 1 - side)
@@ -179,10 +187,11 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
         factors: list[float] = []
         lane = start
         closed = False
+        here = kept(lane)
         while True:
             eid, side, copy = lane
             used[eid] = used.get(eid, 0) + 1
-            parts.append(kept((eid, side)))
+            parts.append(here)
             out_lane = (eid, 1 - side, copy)
             nxt = link.get(out_lane)
             if nxt is None:
@@ -191,7 +200,8 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
                 closed = nxt == start
                 break
             ga, gb = geoms[out_lane[:2]], geoms[nxt[:2]]
-            parts.append(_hermite(ga.anchor, -ga.out_dir, gb.anchor, gb.out_dir))
+            here = kept(nxt)  # a lane's points are moved off the edge: join the moved ends
+            parts.append(_hermite(parts[-1][-1], -ga.out_dir, here[0], gb.out_dir))
             factors.append(conf_at[out_lane])
             lane = nxt
         rc = np.concatenate([q for q in parts if len(q)]) if parts else np.zeros((0, 2))
@@ -213,6 +223,25 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
             pc.factors.append(0.7)
             pieces.append(pc)
     return [pc for pc in pieces if len(pc.rc) >= 2]
+
+
+def _lane_offset(g: SkeletonGraph, rc: FloatArray, copy: int, cable_hws: list[float]) -> FloatArray:
+    """Move the (K, 2) rc points of an edge two cables share onto one cable's centre.
+
+    The band is the two cables side by side: each centre lies its own half width inside the
+    band's edge, lane 0 on the left looking along ``rc``. ``cable_hws`` are the half widths
+    of the arms the lane joins (px); without them, the cable is taken as half the band.
+    """
+    if len(rc) < 3:
+        return rc
+    band = gaussian_filter1d(g.halfwidth_along(rc).astype(np.float64), 3.0, mode="nearest")
+    hw = float(np.mean(cable_hws)) if cable_hws else 0.5 * float(np.median(band))
+    off = np.clip(band - hw, 0.0, hw)
+    tangent = gaussian_filter1d(np.gradient(rc, axis=0), max(2.0, hw), axis=0, mode="nearest")
+    norm = np.maximum(np.hypot(tangent[:, 0], tangent[:, 1]), 1e-9)
+    left = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / norm[:, None]
+    out: FloatArray = rc + (1.0 if copy == 0 else -1.0) * off[:, None] * left
+    return out
 
 
 # --- gaps ------------------------------------------------------------------------------------
@@ -421,6 +450,45 @@ def _inside_runs(pc: _Piece, pad: int, h: int, w: int) -> list[_Piece]:
     breaks = np.flatnonzero(np.diff(idx) > 1)
     runs = np.split(idx, breaks + 1)
     return [_Piece(rc=pc.rc[run], factors=pc.factors) for run in runs if len(run) >= 2]
+
+
+def _border_ends(rc: FloatArray, clean: npt.NDArray[np.bool_], g: SkeletonGraph, pad: int,
+                 h: int, w: int) -> FloatArray:
+    """Run the ends of a (K, 2) padded-rc path that leave the (h, w) image straight to it.
+
+    A cable that leaves the image at a shallow angle touches the border along a stretch, and
+    the edge pixels repeated into the margin make a wide smear whose skeleton turns straight
+    out of the image. From where the path is a half width clear of the border (where the
+    cable starts to touch it), it goes on along its direction there to the border, or to the
+    end of the mask, unless it already does.
+    """
+    lo, hi = np.array([pad - 0.5, pad - 0.5]), np.array([pad + h - 0.5, pad + w - 0.5])
+    for at_start in (True, False):
+        pts = rc if at_start else rc[::-1]
+        clear = np.minimum(pts - lo, hi - pts).min(axis=1)
+        if len(pts) < 3 or clear[0] > 1.5:
+            continue  # this end is not at the border
+        hw = float(np.median(g.halfwidth_along(pts)))
+        far = np.flatnonzero(clear >= hw + 1.0)
+        if len(far) == 0 or far[0] == 0:
+            continue
+        j = int(far[0])
+        seg = pts[j:][_arclen(pts[j:]) <= 6.0 * hw]
+        if len(seg) < 3:
+            continue
+        d = -_fit_direction(seg)
+        if _angle(d, pts[0] - pts[j]) < np.deg2rad(15.0):
+            continue
+        steps = np.arange(1.0, float(j) + 40.0 * hw + 2.0)
+        cand = pts[j] + steps[:, None] * d
+        ok = ((cand >= lo) & (cand <= hi)).all(axis=1)
+        r = np.clip(np.rint(cand[:, 0]).astype(np.int64), 0, clean.shape[0] - 1)
+        c = np.clip(np.rint(cand[:, 1]).astype(np.int64), 0, clean.shape[1] - 1)
+        ok &= clean[r, c]
+        n = int(np.argmin(ok)) if not ok.all() else len(ok)
+        pts = np.concatenate([cand[:n][::-1], pts[j:]])
+        rc = pts if at_start else pts[::-1]
+    return rc
 
 
 # --- output ----------------------------------------------------------------------------------

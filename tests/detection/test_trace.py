@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
+from detection.crossings import turn_cost
 from detection.skeleton import build_graph, clean_mask, skeletonise
 from detection.trace import trace_mask
 
@@ -436,3 +437,69 @@ def test_short_end_just_after_the_own_crossing_is_kept(exit_deg: float, tail_w: 
     assert covers(p, c, width / 2)
     tip_d = min(float(np.hypot(*(e - c[-1]))) for e in (p.points_px[0], p.points_px[-1]))
     assert tip_d < 0.75 * width
+
+
+@pytest.mark.parametrize("width", [12, 24])
+def test_three_cables_in_a_triangle_of_crossings(width: int) -> None:
+    # Three crossings two to four widths apart: each cable goes straight through all three.
+    a = line(40, 200, 600, 200)
+    apex = np.array([320.0, 235.0])
+    curves = [a]
+    for x in (300.0, 340.0):
+        d = (apex - [x, 200.0]) / (apex[1] - 200.0)
+        p0, p1 = np.array([x, 200.0]) + d * (20 - 200), np.array([x, 200.0]) + d * (460 - 200)
+        curves.append(line(*p0, *p1))
+    paths = trace_mask(render(curves, width))
+    assert_one_each(paths, curves, width / 2)
+
+
+@pytest.mark.parametrize("width", [10, 18])
+def test_two_cables_merging_to_the_border_are_both_traced(width: int) -> None:
+    # Two cables come together at a shallow angle and run side by side off the image.
+    off = 0.6 * width
+    curves = []
+    for sign in (-1.0, 1.0):
+        x = np.arange(20.0, 640.0)
+        y = 240 + sign * (off / 2 + np.clip(1 - (x - 20) / 300, 0, 1) ** 2 * 100)
+        curves.append(np.stack([x, y], axis=1))
+    paths = trace_mask(render(curves, width))
+    assert_one_each(paths, curves, width / 2)
+    for c in curves:  # each path keeps to its own cable along the shared stretch
+        p = max(paths, key=lambda q: float(np.mean(dist_to(q.points_px, c) < width / 2)))
+        shared = c[c[:, 0] > 400]
+        assert float(dist_to(p.points_px, shared).max()) < 0.25 * width
+
+
+@pytest.mark.parametrize("angle_deg", [8, 15])
+def test_shallow_exit_is_traced_to_where_the_centre_leaves(angle_deg: float) -> None:
+    # The cable leaves through the bottom border at a shallow angle: it touches the border
+    # along several widths, and the path must still follow it to where its centre leaves.
+    width = 16
+    t = np.deg2rad(angle_deg)
+    exit_x = 420.0
+    c = line(exit_x - 400 * np.cos(t), 479 - 400 * np.sin(t), exit_x + 60 * np.cos(t),
+             479 + 60 * np.sin(t))
+    paths = trace_mask(render([c], width))
+    inside = c[c[:, 1] <= 479]
+    assert_one_each(paths, [inside], width / 2)
+    ends = [pt for p in paths for pt in (p.points_px[0], p.points_px[-1])]
+    far = max(ends, key=lambda pt: float(pt[0]))
+    assert float(np.hypot(*(far - inside[-1]))) < width / 2
+
+
+def test_pairing_cost_follows_an_arm_that_keeps_bending() -> None:
+    # Two arms ahead, on arcs of radius 20 px turning either way: from a straight heading the
+    # two cost the same; an arm that bends towards +col (positive curvature) continues into
+    # the arc on that side at almost no cost.
+    k, s = 0.05, 10.0
+    a0, h0 = np.zeros(2), np.array([1.0, 0.0])
+    ends = {}
+    for sign in (1.0, -1.0):
+        th = sign * k * s
+        pos = np.array([np.sin(abs(th)), sign * (1 - np.cos(th))]) / k
+        ends[sign] = (pos, np.array([np.cos(th), np.sin(th)]))
+    (pl, hl), (pr, hr) = ends[1.0], ends[-1.0]
+    assert turn_cost(a0, h0, pl, hl) == pytest.approx(turn_cost(a0, h0, pr, hr))
+    bend_left = turn_cost(a0, h0, pl, hl, k0=k, k1=k)
+    assert bend_left < 0.01
+    assert bend_left < 0.1 * turn_cost(a0, h0, pr, hr, k0=k, k1=-k)
