@@ -10,6 +10,9 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from enum import StrEnum
+from functools import cache
+from itertools import product
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -61,6 +64,8 @@ _LOOSE_VAL = 30
 _EXTRA_WIDTH = 1.5
 #: The loose window is looked at in the strict mask's bounding box grown by this (px).
 _GROW_MARGIN_PX = 64
+#: A pixel's 4-neighbourhood (the rim of a component: its pixels with a background one).
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
 
 
@@ -100,9 +105,47 @@ def color_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int], *,
     value): shaded and glossy stretches of a cable, to be kept only where they touch the
     strict mask (hysteresis).
     """
-    h = hsv[..., 0].astype(np.int16)
-    s = hsv[..., 1].astype(np.int16)
-    v = hsv[..., 2].astype(np.int16)
+    out: BoolArray = _class_mask(hsv, color, loose) > 0
+    return out
+
+
+def _class_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int],
+                loose: bool) -> UInt8Array:
+    """Return ``color_mask`` as (H, W) uint8, 255 in the class: one ``inRange`` per box."""
+    img = np.asarray(hsv, np.uint8)
+    boxes = _class_boxes(color, loose)
+    if not boxes:
+        return np.zeros(img.shape[:2], np.uint8)
+    out = np.asarray(cv2.inRange(img, *boxes[0]), np.uint8)
+    for lo, hi in boxes[1:]:
+        out |= np.asarray(cv2.inRange(img, lo, hi), np.uint8)
+    return out
+
+
+@cache
+def _class_boxes(color: CableColor | tuple[int, int, int], loose: bool) -> tuple[
+        tuple[tuple[int, int, int], tuple[int, int, int]], ...]:
+    """Return a colour class as the union of boxes (low, high) in H, S, V, bounds included.
+
+    Every class tests each channel alone (``_channel_tests``): its runs of passing values,
+    over all uint8 values, give the boxes exactly.
+    """
+    h_runs, s_runs, v_runs = (_runs(t) for t in _channel_tests(color, loose))
+    return tuple(((h0, s0, v0), (h1, s1, v1))
+                 for (h0, h1), (s0, s1), (v0, v1) in product(h_runs, s_runs, v_runs))
+
+
+def _runs(ok: BoolArray) -> list[tuple[int, int]]:
+    """Return the runs (first, last) of True in a (256,) bool array."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _channel_tests(color: CableColor | tuple[int, int, int], loose: bool) -> tuple[
+        BoolArray, BoolArray, BoolArray]:
+    """Return the (256,) bool tests of a colour class on the hue, saturation and value."""
+    h = s = v = np.arange(256, dtype=np.int16)
+    every = np.ones(256, np.bool_)
     if isinstance(color, tuple):
         px = np.array([[color]], np.uint8)
         h0, s0, v0 = (int(x) for x in cv2.cvtColor(px, cv2.COLOR_BGR2HSV)[0, 0])
@@ -110,48 +153,82 @@ def color_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int], *,
             dh = np.abs(h - h0)
             dh = np.minimum(dh, 180 - dh)
             if loose:
-                out: BoolArray = (dh <= 10 + _LOOSE_HUE) & (s >= max(40, s0 // 3)) & \
-                    (v >= max(20, v0 // 5))
-                return out
-            strict: BoolArray = (dh <= 10) & (s >= max(50, s0 // 2)) & (v >= max(30, v0 // 3))
-            return strict
-        return (np.abs(v - v0) <= 50) & (s <= 70)
+                return dh <= 10 + _LOOSE_HUE, s >= max(40, s0 // 3), v >= max(20, v0 // 5)
+            return dh <= 10, s >= max(50, s0 // 2), v >= max(30, v0 // 3)
+        return every, s <= 70, np.abs(v - v0) <= 50
     if color is CableColor.BLACK:
-        return v < (85 if loose else 60)
+        return every, every, v < (85 if loose else 60)
     if color is CableColor.WHITE:
-        return (s < 40) & (v > 190)
+        return every, s < 40, v > 190
     if color is CableColor.GREY:
-        return (s < 40) & (v >= 80) & (v <= 190)
+        return every, s < 40, (v >= 80) & (v <= 190)
     if loose:
-        sat = (s >= _LOOSE_SAT) & (v >= _LOOSE_VAL)
-        grow = _LOOSE_HUE
+        s_ok, v_ok, grow = s >= _LOOSE_SAT, v >= _LOOSE_VAL, _LOOSE_HUE
     else:
-        sat = (s >= _MIN_SAT) & (v >= _MIN_VAL)
-        grow = 0
-    hue = np.zeros(h.shape, np.bool_)
+        s_ok, v_ok, grow = s >= _MIN_SAT, v >= _MIN_VAL, 0
+    hue = np.zeros(256, np.bool_)
     for lo, hi in _HUES[color]:
         hue |= (h >= lo - grow) & (h < hi + grow)
         if lo - grow < 0:  # the window wraps around hue 0
             hue |= h >= 180 + lo - grow
         if hi + grow > 180:
             hue |= h < hi + grow - 180
-    return sat & hue
+    return hue, s_ok, v_ok
 
 
-def _clean(mask: BoolArray, min_area_px: int) -> BoolArray:
-    """Close small breaks, drop specks."""
-    m0 = mask.astype(np.uint8)
+def _window(mask: UInt8Array, margin: int) -> tuple[slice, slice] | None:
+    """Return the bounding box of a (H, W) uint8 mask's nonzero pixels grown by ``margin``.
+
+    The box is clipped to the mask; None when the mask is empty. The masks are sparse: the
+    cleaning and the shape filters run in this box, not in the whole window.
+    """
+    x, y, bw, bh = cv2.boundingRect(mask)
+    if bw == 0 or bh == 0:
+        return None
+    hgt, wid = mask.shape
+    return (slice(max(0, y - margin), min(hgt, y + bh + margin)),
+            slice(max(0, x - margin), min(wid, x + bw + margin)))
+
+
+class _Parts(NamedTuple):
+    """A cleaned mask as its labelled components, in the box of a (H, W) window holding them."""
+
+    shape: tuple[int, int]  # (H, W) of the window
+    box: tuple[slice, slice]  # the pixels' box in the window
+    closed: UInt8Array  # (h, w) the opened and closed mask in the box, 0 / 1
+    labels: npt.NDArray[np.int32]  # (h, w) 8-connected component labels, 0 the background
+    stats: npt.NDArray[np.int32]  # (n, 5) OpenCV component stats, box coordinates
+    kept: BoolArray  # (n,) the components that are not specks; False for the background
+
+    def mask(self, keep: BoolArray | None = None) -> BoolArray:
+        """Return the (H, W) bool mask of the kept components (or of those ``keep`` says)."""
+        out = np.zeros(self.shape, np.bool_)
+        out[self.box] = (self.kept if keep is None else keep)[self.labels]
+        return out
+
+
+def _clean(mask: BoolArray, min_area_px: int) -> _Parts:
+    """Close small breaks, drop specks (components below ``min_area_px``)."""
+    shape = (int(mask.shape[0]), int(mask.shape[1]))
+    # The opening and closing reach 1 + 2 px: in a box 5 px wider than the pixels, the
+    # image border (which erosion treats as set) is where the mask is empty either way.
+    box = _window(mask.view(np.uint8), 5)
+    if box is None:
+        return _Parts(shape, (slice(0, 0), slice(0, 0)), np.zeros((0, 0), np.uint8),
+                      np.zeros((0, 0), np.int32), np.zeros((1, 5), np.int32),
+                      np.zeros(1, np.bool_))
+    m0 = np.ascontiguousarray(mask[box], np.uint8)
     m1 = cv2.morphologyEx(m0, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-    m = cv2.morphologyEx(m1, cv2.MORPH_CLOSE, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5)))
+    m = np.asarray(cv2.morphologyEx(m1, cv2.MORPH_CLOSE,
+                                    cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))), np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
-    keep = np.zeros(n, np.bool_)
-    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area_px
-    out: BoolArray = keep[labels]
-    return out
+    kept = np.zeros(n, np.bool_)
+    kept[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area_px
+    return _Parts(shape, box, m, np.asarray(labels, np.int32), np.asarray(stats, np.int32), kept)
 
 
 def _cable_like(
-    mask: BoolArray, min_length_px: float, min_aspect: float, max_width_px: float,
+    parts: _Parts, min_length_px: float, min_aspect: float, max_width_px: float,
     extra_aspect: float | None = None,
 ) -> tuple[BoolArray, float]:
     """Keep the elongated components of a mask; return them and their estimated total length.
@@ -167,23 +244,28 @@ def _cable_like(
     least ``extra_aspect`` (default ``min_aspect``) is kept too, whatever its outline: a
     curled end beyond a tunnel (a hook, a spiral) is thin but neither hollow nor straight.
     """
-    m = mask.astype(np.uint8)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
-    if n <= 1:
-        return np.zeros(mask.shape, np.bool_), 0.0
-    dt = cv2.distanceTransform(m, cv2.DIST_L2, 3)
+    n = len(parts.kept)
     keep = np.zeros(n, np.bool_)
+    if not parts.kept.any():
+        return parts.mask(keep), 0.0
+    # A pixel's nearest background pixel is never beyond its component's ring of background:
+    # the box holds it, and the specks left in do not change it.
+    dt = cv2.distanceTransform(parts.closed, cv2.DIST_L2, 3)
     widths = np.zeros(n)
     lengths = np.zeros(n)
-    for k in range(1, n):
-        x, y, bw, bh, area = (int(v) for v in stats[k])
-        sub = labels[y : y + bh, x : x + bw] == k
+    for k in np.flatnonzero(parts.kept).tolist():
+        x, y, bw, bh, area = (int(v) for v in parts.stats[k])
+        sub = parts.labels[y : y + bh, x : x + bw] == k
         width = 2.0 * max(1.0, float(np.percentile(dt[y : y + bh, x : x + bw][sub], 95)))
         length = area / width
         widths[k], lengths[k] = width, length
         if width > max_width_px or length < min_length_px or length / width < min_aspect:
             continue
-        pts = np.argwhere(sub)[:, ::-1].astype(np.float32)
+        # Every vertex of the pixels' hull has a background 4-neighbour: the outline tests
+        # take only those pixels (in np.argwhere's row-major order, which the hull follows).
+        s8 = sub.view(np.uint8)
+        rim = s8 > cv2.erode(s8, _CROSS, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        pts = np.argwhere(rim)[:, ::-1].astype(np.float32)
         hull_ratio = float(cv2.contourArea(cv2.convexHull(pts))) / area
         (_, (rw, rh), _) = cv2.minAreaRect(pts)
         rect_aspect = max(rw, rh) / max(1.0, min(rw, rh))
@@ -192,22 +274,23 @@ def _cable_like(
     if keep.any():
         ref = widths[int(np.argmax(np.where(keep, lengths, -1.0)))]
         lo_aspect = min_aspect if extra_aspect is None else extra_aspect
-        keep |= (widths <= min(max_width_px, _EXTRA_WIDTH * ref)) & \
+        keep |= parts.kept & (widths <= min(max_width_px, _EXTRA_WIDTH * ref)) & \
             (lengths >= min_length_px) & (lengths >= lo_aspect * widths)
-        keep[0] = False
-    out: BoolArray = keep[labels]
-    return out, float(lengths[keep].sum())
+    return parts.mask(keep), float(lengths[keep].sum())
 
 
 def _grow(strict: BoolArray, loose: BoolArray) -> BoolArray:
     """Return ``strict`` plus the connected pieces of ``loose`` that touch it (hysteresis)."""
-    n, labels = cv2.connectedComponents((loose | strict).astype(np.uint8), connectivity=8)
-    if n <= 1:
+    both = (loose | strict).view(np.uint8)
+    win = _window(both, 0)
+    if win is None:
         return strict
+    n, labels = cv2.connectedComponents(np.ascontiguousarray(both[win]), connectivity=8)
     hit = np.zeros(n, np.bool_)
-    hit[np.unique(labels[strict])] = True
+    hit[np.unique(labels[strict[win]])] = True
     hit[0] = False
-    out: BoolArray = hit[labels] | strict
+    out = strict.copy()
+    out[win] |= hit[labels]
     return out
 
 
@@ -303,12 +386,14 @@ def segment_cable(
                                                    "standing out of the background")
         return m
     hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
+    # 1 where the cable may be: and-ed with a class's 0 / 255 mask it gives a 0 / 1 bool one
+    allowed = np.logical_not(drop).view(np.uint8)
 
     classes: list[CableColor | tuple[int, int, int]]
     classes = list(CableColor) if target is None else [target]
     cands = []
     for cls in classes:
-        raw = color_mask(hsv, cls) & ~drop
+        raw = cv2.bitwise_and(_class_mask(hsv, cls, False), allowed).view(np.bool_)
         m, score = _cable_like(_clean(raw, min_area), min_len, min_aspect, max_width,
                                extra_aspect)
         if score > 0:
@@ -328,13 +413,12 @@ def segment_cable(
     if best.cls not in (CableColor.WHITE, CableColor.GREY):  # the board is of those
         # Hysteresis in the strict mask's bounding box grown by _GROW_MARGIN_PX only: the
         # loose window's pieces are kept where they touch it (a few px beyond it at most).
-        bx, by, bw, bh = cv2.boundingRect(mask.astype(np.uint8))
-        gx0, gy0 = max(0, bx - _GROW_MARGIN_PX), max(0, by - _GROW_MARGIN_PX)
-        gx1, gy1 = min(wid, bx + bw + _GROW_MARGIN_PX), min(hgt, by + bh + _GROW_MARGIN_PX)
-        win = (slice(gy0, gy1), slice(gx0, gx1))
-        loose = _clean(color_mask(hsv[win], best.cls, loose=True) & ~drop[win], min_area)
-        mask = mask.copy()
-        mask[win] = _grow(mask[win], loose)
+        win = _window(mask.view(np.uint8), _GROW_MARGIN_PX)
+        if win is not None:
+            loose = _clean(cv2.bitwise_and(_class_mask(hsv[win], best.cls, True),
+                                           allowed[win]).view(np.bool_), min_area).mask()
+            mask = mask.copy()
+            mask[win] = _grow(mask[win], loose)
     if max_cables is not None and count_paths:
         # A gap (the cable under a component) is likelier than a second cable: bridge wide.
         paths = trace_mask(mask, max_gap_px=max(40.0, 0.15 * min(hgt, wid)))

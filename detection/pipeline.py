@@ -305,7 +305,7 @@ class Detector:
                 False for the table around it (by colour class, strict shape filters).
         """
         x0, y0, x1, y1 = roi
-        crop = np.ascontiguousarray(img[y0:y1, x0:x1])
+        crop = img[y0:y1, x0:x1]  # a view: OpenCV takes strided rows, no copy needed
         col = self._color if color is None else color
         min_piece = MIN_PIECE_FRACTION * min(img.shape[0], img.shape[1])
         if col in _CONTRAST_COLORS and on_board:

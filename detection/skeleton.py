@@ -13,7 +13,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
-from skimage.morphology import remove_small_holes, skeletonize
+from skimage.morphology import skeletonize
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -155,23 +155,43 @@ def clean_and_skeletonise(mask: BoolArray, *, min_area_px: int) -> tuple[
 
 def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool) -> tuple[
         BoolArray, npt.NDArray[np.float32], BoolArray]:
-    m = np.ascontiguousarray(mask, dtype=np.uint8)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    given = np.ascontiguousarray(mask)
+    m: npt.NDArray[np.uint8] = given.view(np.uint8) if given.dtype == np.bool_ else \
+        given.astype(np.uint8, copy=False)
     out = np.zeros(mask.shape, np.bool_)
     skel = np.zeros(mask.shape, np.bool_)
+    dt_full = np.zeros(mask.shape, np.float32)
     h, w = mask.shape
+    pad = 4
+    # The mask is sparse: work in its pixels' box grown by pad + 1. Each component's window
+    # (its box grown by pad) lies in it, and the cleaned mask keeps a background ring there,
+    # so the distance transform is the whole mask's.
+    x0, y0, w0, h0 = cv2.boundingRect(m)
+    if w0 == 0 or h0 == 0:
+        return out, dt_full, skel
+    box = (slice(max(0, y0 - pad - 1), min(h, y0 + h0 + pad + 1)),
+           slice(max(0, x0 - pad - 1), min(w, x0 + w0 + pad + 1)))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(np.ascontiguousarray(m[box]),
+                                                           connectivity=8)
+    box_out, box_skel = out[box], skel[box]
+    hb, wb = labels.shape
     for k in range(1, n):
         x, y, bw, bh, area = (int(v) for v in stats[k])
         if area < min_area_px:
             continue
-        pad = 4
-        r0, r1 = max(0, y - pad), min(h, y + bh + pad)
-        c0, c1 = max(0, x - pad), min(w, x + bw + pad)
+        r0, r1 = max(0, y - pad), min(hb, y + bh + pad)
+        c0, c1 = max(0, x - pad), min(wb, x + bw + pad)
         comp = labels[r0:r1, c0:c1] == k
         dt = cv2.distanceTransform(comp.astype(np.uint8), cv2.DIST_L2, 3)
         halfwidth = float(np.percentile(dt[comp], 95))
-        # Holes well below a cable's area are segmentation drop-outs, not loops of cable.
-        comp = remove_small_holes(comp, max_size=max(4, int(1.5 * (2 * halfwidth) ** 2)))
+        # Holes well below a cable's area are segmentation drop-outs, not loops of cable:
+        # fill the 4-connected background pieces this small (skimage's remove_small_holes).
+        max_hole = max(4, int(1.5 * (2 * halfwidth) ** 2))
+        _, holes, hole_stats, _ = cv2.connectedComponentsWithStats(
+            np.logical_not(comp).view(np.uint8), connectivity=4)
+        small = hole_stats[:, cv2.CC_STAT_AREA] <= max_hole
+        small[0] = False  # the component itself
+        comp |= small[holes]
         sigma = 0.35 * halfwidth
         if sigma >= 0.8:  # smooth ragged boundaries of thick cables; thin ones stay as drawn
             blurred = cv2.GaussianBlur(comp.astype(np.float32), (0, 0), sigma)
@@ -180,12 +200,12 @@ def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool) -> tuple[
             ker = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
             thin = cv2.dilate(dt, ker) < 2.5 * sigma
             comp = (blurred >= 0.5) | (comp & thin)
-        out[r0:r1, c0:c1] |= comp
+        box_out[r0:r1, c0:c1] |= comp
         if skeleton:
-            skel[r0:r1, c0:c1] |= skeletonize(comp)  # type: ignore[no-untyped-call]
-    dt_full = np.asarray(cv2.distanceTransform(out.astype(np.uint8), cv2.DIST_L2, 3), np.float32)
+            box_skel[r0:r1, c0:c1] |= skeletonize(comp)  # type: ignore[no-untyped-call]
+    dt_full[box] = cv2.distanceTransform(box_out.astype(np.uint8), cv2.DIST_L2, 3)
     if skeleton:
-        skel &= out
+        box_skel &= box_out
     return out, dt_full, skel
 
 
