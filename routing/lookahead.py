@@ -46,8 +46,6 @@ REACH_MARGIN = 1.05
 SAME_MOVE_MM = 5.0
 #: Place points (mm) that agree to this are one move in a revisited state (``place_key``).
 TABU_MM = 10.0
-#: Extra predicted cost of a candidate other than the first (the plan's next move).
-DEVIATE = 0.5
 #: Follow-the-leader passes between two fixed points.
 _PASSES = 8
 
