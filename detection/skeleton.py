@@ -182,7 +182,7 @@ def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool) -> tuple[
         r0, r1 = max(0, y - pad), min(hb, y + bh + pad)
         c0, c1 = max(0, x - pad), min(wb, x + bw + pad)
         comp = labels[r0:r1, c0:c1] == k
-        dt = cv2.distanceTransform(comp.astype(np.uint8), cv2.DIST_L2, 3)
+        dt = _distance(comp.astype(np.uint8))
         halfwidth = float(np.percentile(dt[comp], 95))
         # Holes well below a cable's area are segmentation drop-outs, not loops of cable:
         # fill the 4-connected background pieces this small (skimage's remove_small_holes).
@@ -203,10 +203,25 @@ def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool) -> tuple[
         box_out[r0:r1, c0:c1] |= comp
         if skeleton:
             box_skel[r0:r1, c0:c1] |= skeletonize(comp)  # type: ignore[no-untyped-call]
-    dt_full[box] = cv2.distanceTransform(box_out.astype(np.uint8), cv2.DIST_L2, 3)
+    dt_full[box] = _distance(box_out.astype(np.uint8))
     if skeleton:
         box_skel &= box_out
     return out, dt_full, skel
+
+
+def _distance(m: npt.NDArray[np.uint8]) -> npt.NDArray[np.float32]:
+    """Return the L2 distance transform of a (H, W) 0/1 mask.
+
+    A mask with no background pixel (a cable filling its window, an all-white mask) would
+    get distances of about 1e20, and everything sized from them explode: its outside is
+    taken as the background then.
+    """
+    if m.all():
+        ring = cv2.copyMakeBorder(m, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+        full: npt.NDArray[np.float32] = cv2.distanceTransform(ring, cv2.DIST_L2, 3)
+        return full[1:-1, 1:-1]
+    out: npt.NDArray[np.float32] = cv2.distanceTransform(m, cv2.DIST_L2, 3)
+    return out
 
 
 def skeletonise(mask: BoolArray) -> BoolArray:

@@ -503,3 +503,15 @@ def test_pairing_cost_follows_an_arm_that_keeps_bending() -> None:
     bend_left = turn_cost(a0, h0, pl, hl, k0=k, k1=k)
     assert bend_left < 0.01
     assert bend_left < 0.1 * turn_cost(a0, h0, pr, hr, k0=k, k1=-k)
+
+
+def test_a_mask_with_no_background_traces_without_blowing_up() -> None:
+    # A component filling its whole window has no background pixel: the distance transform
+    # must not come back as ~1e20 (the blur sized from it used to take tens of GB).
+    full = np.ones((60, 80), np.bool_)
+    paths = trace_mask(full)
+    assert all(p.length_px <= 80 * 1.5 for p in paths)
+    band = np.zeros((60, 80), np.bool_)
+    band[:, 30:50] = True  # touches the top and bottom edges only: unchanged behaviour
+    (path,) = trace_mask(band)
+    assert path.length_px == pytest.approx(60, abs=3)
