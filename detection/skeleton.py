@@ -218,10 +218,8 @@ def _distance(m: npt.NDArray[np.uint8]) -> npt.NDArray[np.float32]:
     """
     if m.all():
         ring = cv2.copyMakeBorder(m, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-        full: npt.NDArray[np.float32] = cv2.distanceTransform(ring, cv2.DIST_L2, 3)
-        return full[1:-1, 1:-1]
-    out: npt.NDArray[np.float32] = cv2.distanceTransform(m, cv2.DIST_L2, 3)
-    return out
+        return np.asarray(cv2.distanceTransform(ring, cv2.DIST_L2, 3), np.float32)[1:-1, 1:-1]
+    return np.asarray(cv2.distanceTransform(m, cv2.DIST_L2, 3), np.float32)
 
 
 def skeletonise(mask: BoolArray) -> BoolArray:
