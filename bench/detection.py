@@ -16,7 +16,8 @@ Per scene (``data.synth.render_scene``, fixed seed), a fresh ``Detector`` sees t
 - Speed: median per-frame detection time (decoded image to path in mm, layout cached) and the
   floor on the same frames: JPEG decode, one colour conversion and one threshold.
 
-Each figure is also given per difficulty: tilt buckets, crossings yes/no, tunnels yes/no.
+Each figure is also given per difficulty: tilt buckets, crossings yes/no, tunnels yes/no,
+neutral (white, grey) or coloured cable.
 """
 
 from __future__ import annotations
@@ -61,7 +62,9 @@ def _groups(scene: Scene) -> list[str]:
     tg = scene.tags
     return ["all", _tilt_bucket(tg.tilt_deg),
             "crossings" if tg.crossings else "no-crossings",
-            "tunnels" if tg.tunnels else "no-tunnels"]
+            "tunnels" if tg.tunnels else "no-tunnels",
+            # a white or grey cable on the light board is told by contrast, not colour
+            "neutral-cable" if scene.color in ("white", "grey") else "coloured-cable"]
 
 
 def _floor_ms(jpeg: np.ndarray[Any, Any]) -> float:
