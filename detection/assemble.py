@@ -52,7 +52,7 @@ OUTSIDE_COST = 0.05
 #: leaves them out grown by 2.5 mm, and a traced end stops half a cable width short).
 COVER_GROW_MM = 4.5
 #: Pieces taken into the global choice (the longest ones); states kept per chain length.
-MAX_PIECES = 12
+MAX_PIECES = 40
 BEAM = 300
 #: A piece end this close (mm) to a tunnel entrance is taken to run into that tunnel.
 TUNNEL_END_MM = 12.0
@@ -159,13 +159,15 @@ def assemble(pieces: list[Piece], size: tuple[float, float], tunnels: list[tuple
     """
     if open_area is None:
         open_area = open_board(size, [])
-    left = sorted(pieces, key=lambda p: -p.length)
+    pieces = sorted(pieces, key=lambda p: -p.length)
+    links = _links(pieces, size, tunnels, open_area)
+    left = list(range(len(pieces)))
     out = []
     while left:
-        order = _best_chain(left[:MAX_PIECES], size, tunnels, open_area)
-        out.append(_build(left, order, size, tunnels, open_area))
+        order = _best_chain(pieces, left[:MAX_PIECES], links)
+        out.append(_build(pieces, order, size, tunnels, open_area))
         used = {i for i, _ in order}
-        left = [p for k, p in enumerate(left) if k not in used]
+        left = [k for k in left if k not in used]
     for p in out:
         start = [outward(p.mm[0], size, end_direction(p.mm, True))[None, :]] \
             if p.leaves[0] else []
@@ -179,40 +181,47 @@ def assemble(pieces: list[Piece], size: tuple[float, float], tunnels: list[tuple
 _Chain = list[tuple[int, int]]
 
 
-def _best_chain(pieces: list[Piece], size: tuple[float, float], tunnels: list[tuple[XY, XY]],
-                open_area: shapely.Geometry) -> _Chain:
-    """Return the chain of ``pieces`` with the most length less gap cost (beam search)."""
-    n = len(pieces)
-    cost: dict[tuple[int, int, int, int], float] = {}
-    for i in range(n):
-        for j in range(n):
-            if i != j:
-                for ea in (0, 1):
-                    for eb in (0, 1):
-                        if (j, eb, i, ea) in cost:
-                            cost[i, ea, j, eb] = cost[j, eb, i, ea]
-                            continue
-                        c = _joint(pieces[i], ea, pieces[j], eb, size, tunnels, open_area)
-                        if c is not None:
-                            cost[i, ea, j, eb] = c[0]
-    # state: (used mask, tail piece, its free end) -> (score, chain)
-    layer: dict[tuple[int, int, int], tuple[float, _Chain]] = {
-        (1 << i, i, 1 - e): (pieces[i].length, [(i, e)]) for i in range(n) for e in (0, 1)}
+#: Feasible joints: (piece, end) -> [(other piece, its end, gap cost)].
+_Links = dict[tuple[int, int], list[tuple[int, int, float]]]
+
+
+def _links(pieces: list[Piece], size: tuple[float, float], tunnels: list[tuple[XY, XY]],
+           open_area: shapely.Geometry) -> _Links:
+    """Return every feasible joint between the ends of ``pieces`` and its cost."""
+    ends = np.array([[p.mm[0], p.mm[-1]] for p in pieces], np.float64).reshape(-1, 2, 2)
+    reach = max(MAX_GAP_MM, REJOIN_MM)
+    links: _Links = {(i, e): [] for i in range(len(pieces)) for e in (0, 1)}
+    for i in range(len(pieces)):
+        for j in range(i + 1, len(pieces)):
+            for ea in (0, 1):
+                for eb in (0, 1):
+                    if math.dist(ends[i, ea], ends[j, eb]) > reach:
+                        continue
+                    c = _joint(pieces[i], ea, pieces[j], eb, size, tunnels, open_area)
+                    if c is not None:
+                        links[i, ea].append((j, eb, c[0]))
+                        links[j, eb].append((i, ea, c[0]))
+    return links
+
+
+def _best_chain(pieces: list[Piece], avail: list[int], links: _Links) -> _Chain:
+    """Return the chain of the pieces ``avail`` with the most length less gap cost (beam
+    search over the feasible joints ``links``)."""
+    ok = set(avail)
+    # state: (used pieces, tail piece, its free end) -> (score, chain)
+    layer: dict[tuple[frozenset[int], int, int], tuple[float, _Chain]] = {
+        (frozenset([i]), i, 1 - e): (pieces[i].length, [(i, e)]) for i in avail for e in (0, 1)}
     best = max(layer.values(), key=lambda v: v[0])
     while layer:
-        nxt: dict[tuple[int, int, int], tuple[float, _Chain]] = {}
-        for (mask, t, et), (score, chain) in layer.items():
-            for k in range(n):
-                if mask >> k & 1:
+        nxt: dict[tuple[frozenset[int], int, int], tuple[float, _Chain]] = {}
+        for (used, t, et), (score, chain) in layer.items():
+            for k, ek, gap_cost in links[t, et]:
+                if k in used or k not in ok:
                     continue
-                for ek in (0, 1):
-                    gap_cost = cost.get((t, et, k, ek))
-                    if gap_cost is None:
-                        continue
-                    key = (mask | 1 << k, k, 1 - ek)
-                    s = score + pieces[k].length - gap_cost
-                    if key not in nxt or nxt[key][0] < s:
-                        nxt[key] = (s, [*chain, (k, ek)])
+                key = (used | {k}, k, 1 - ek)
+                s = score + pieces[k].length - gap_cost
+                if key not in nxt or nxt[key][0] < s:
+                    nxt[key] = (s, [*chain, (k, ek)])
         layer = dict(sorted(nxt.items(), key=lambda kv: -kv[1][0])[:BEAM])
         if layer:
             top = max(layer.values(), key=lambda v: v[0])

@@ -7,6 +7,7 @@ component pixels the cable segmentation leaves out.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -79,6 +80,9 @@ _CONTRAST_COLORS = frozenset({"white", "grey", "gray"})
 #: ... their pieces kept by width alone need this least length / width (a component's cast
 #: shadow is as wide as a cable with its shadow, but stubbier).
 CONTRAST_EXTRA_ASPECT = 2.5
+#: A traced path is cut where it runs this far (px) off the cable mask between two stretches
+#: on it (a gap the tracer bridged).
+BRIDGE_PX = 6.0
 #: Extra pixels allowed on top of the longest tunnel when bridging gaps in the trace.
 GAP_SLACK_PX = 25.0
 
@@ -424,7 +428,8 @@ class Detector:
         touch = np.argwhere(mask & cache.masks.edge)[:, ::-1] + np.array([x0, y0], np.float64)
         scale = _px_per_mm(pose, size)
         pieces = []
-        for p in paths:
+        grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        for p in [q for path in paths for q in _split_at_bridges(path, grown, (x0, y0))]:
             leaves = [False, False]
             if len(touch):
                 for k, end in enumerate((p.points_px[0], p.points_px[-1])):
@@ -457,6 +462,38 @@ class Detector:
         length_px = float(np.hypot(*np.diff(px, axis=0).T).sum()) if len(px) > 1 else 0.0
         return Centreline(points_px=px, points_mm=mm, length_px=length_px,
                           length_mm=best.length, confidence=best.confidence)
+
+
+def _split_at_bridges(path: Centreline, mask: npt.NDArray[np.bool_], off: tuple[int, int]
+                      ) -> list[Centreline]:
+    """Cut a traced path where it runs off ``mask`` (the cable mask grown by 1 px, of the
+    window at ``off`` px) between two stretches on it.
+
+    The tracer bridges aligned ends across gaps one joint at a time, by shape alone; the
+    assembly, which knows the tunnels, the components and the board's edge, decides those
+    joints again in its global choice.
+    """
+    pts = path.points_px
+    h, w = mask.shape
+    xy = np.round(pts - np.array(off, np.float64)).astype(np.int64)
+    inside = (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
+    on = np.zeros(len(pts), np.bool_)
+    on[inside] = mask[xy[inside, 1], xy[inside, 0]]
+    if not on.any():
+        return [path]
+    # the runs of points off the mask between two points on it; the ends stay (a path is
+    # continued past the mask's edge where the cable leaves the image)
+    idx = np.flatnonzero(on)
+    cuts = []
+    for k, j in itertools.pairwise(idx):
+        if j - k > 1 and float(np.hypot(*np.diff(pts[k:j + 1], axis=0).T).sum()) >= BRIDGE_PX:
+            cuts.append((k + 1, j))
+    if not cuts:
+        return [path]
+    bounds = [0] + [c for cut in cuts for c in cut] + [len(pts)]
+    out = [pts[bounds[i]:bounds[i + 1]] for i in range(0, len(bounds), 2)]
+    return [Centreline(q, None, float(np.hypot(*np.diff(q, axis=0).T).sum()), None,
+                       path.confidence) for q in out if len(q) >= 2]
 
 
 def _px_per_mm(pose: BoardPose, size: tuple[float, float]) -> float:

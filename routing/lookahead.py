@@ -6,14 +6,16 @@ only when the cable between it and the pick is long enough to reach the place po
 :func:`choose_move` is the improved ("lookahead") planner: besides the paper's next move it
 offers multi-edit candidates (drag a free cable end to the goal's end; move a whole wrong
 stretch between two fixed points at once; put the cable's point at 1/4, 1/2, 3/4 of its
-length onto the goal path's point at the same fraction), predicts each candidate's resulting
+length onto the goal path's point at the same fraction; lead a free end through a tunnel the
+goal passes and the cable misses), predicts each candidate's resulting
 cable with a model (:class:`PhysicsPredictor`: a coarse cable simulation on the observed
 path whose parameters differ from the world's, or with :func:`oracle_predictor` the world's
 own physics, an upper bound; :class:`GeometricPredictor`: a rope model from the board
 geometry and the observed cable only; or :func:`predict_path`: follow-the-leader on the
 polyline, components ignored), encodes the prediction and executes the candidate whose
-predicted remaining modified-Levenshtein cost is lowest. Pure with respect to its inputs:
-it never touches the caller's simulation.
+predicted remaining modified-Levenshtein cost is lowest, skipping the moves that the caller
+saw fail from the same state (``tabu``). Pure with respect to its inputs: it never touches
+the caller's simulation.
 
 >>> path = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
 >>> predict_path(path, Move((30.0, 0.0), (30.0, 10.0), ())).round(1)[-1].tolist()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 import shapely
@@ -9,8 +11,11 @@ import shapely
 from data.board import BoardSpec, board_from_dict, load_board
 from data.errors import InputError
 from data.synth import Scene, render_scene
-from data.types import Failure, FrameDetection
-from detection.pipeline import Detector
+from data.types import Centreline, Failure, FrameDetection
+from detection.pipeline import Detector, _split_at_bridges
+from detection.stubs import tunnel_stubs
+from routing.encode import encode_path
+from routing.graph import build_graph
 
 STAGES = {"check", "board", "layout", "cable", "path", "total"}
 
@@ -138,3 +143,90 @@ def test_pieces_of_one_crossing_cable_are_one_path(board: BoardSpec) -> None:
                                              normalized=True)
     covered = shapely.distance(shapely.LineString(mm), samples) <= 2.0
     assert float(np.mean(covered)) > 0.75
+
+
+_B01 = next(c for c in load_board("nist-atb3").components if c.id == "B01")
+assert _B01.tunnel is not None
+_FAR, _NEAR = (np.asarray(e, np.float64) for e in _B01.tunnel.entrances)  # x 165, x 215
+
+
+@pytest.mark.parametrize("color", ["green", "red", "blue"])
+def test_a_cable_curling_back_beside_its_tunnel_is_traced_through_it(board: BoardSpec,
+                                                                      color: str) -> None:
+    # Down to the near mouth, through the bridge, round a loop that ends beside the bridge:
+    # the tracer bridges the near mouth to that end (aligned, along the bridge's side); the
+    # path is cut there and the assembly takes the tunnel.
+    path = np.array([[246, 150], [246, 237], [245, 247], [243, 257], [241, 267], [237, 276],
+                     [232, 284], [223, 289], [215, 290], [165, 290], [155, 291], [146, 296],
+                     [141, 305], [141, 316], [145, 325], [153, 331], [162, 333], [172, 330],
+                     [179, 323], [183, 314]], np.float64)
+    graph = build_graph(board)
+    truth = encode_path(graph, path).sequence
+    assert {v for v in truth if graph.is_tunnel(v)}  # the truth runs through the bridge
+    for seed in range(3):
+        scene = render_scene(board, np.random.default_rng(seed), path_mm=path, color=color,
+                             difficulty=0.2)
+        res = Detector(board, color=color).detect(scene.image)
+        assert isinstance(res, FrameDetection), res
+        assert res.cable.points_mm is not None
+        assert encode_path(graph, res.cable.points_mm).sequence in (truth, truth[::-1])
+
+
+def test_a_path_is_cut_where_it_runs_off_the_mask() -> None:
+    mask = np.zeros((40, 200), np.bool_)
+    mask[18:23, 10:80] = True
+    mask[18:23, 120:190] = True
+    xs = np.arange(12.0, 188.0)
+    pts = np.stack([xs, np.full_like(xs, 20.0)], axis=1) + np.array([100.0, 50.0])
+    path = Centreline(pts, None, float(xs[-1] - xs[0]), None, 0.9)
+    pieces = _split_at_bridges(path, mask, (100, 50))
+    assert len(pieces) == 2
+    assert pieces[0].points_px[-1, 0] < 100 + 81
+    assert pieces[1].points_px[0, 0] > 100 + 118
+    mask[18:23, 80:120] = True  # no gap: one piece
+    assert len(_split_at_bridges(path, mask, (100, 50))) == 1
+
+
+def _stub_inputs(board: BoardSpec, path: np.ndarray) -> tuple[Any, ...]:
+    scene = render_scene(board, np.random.default_rng(0), path_mm=path, color="black",
+                         difficulty=0.2)
+    det = Detector(board, color="black")
+    det.detect(scene.image)
+    cache = det._cache  # the layout and the search masks of this frame
+    assert cache is not None
+    return scene.image, cache.masks.exclude, cache.masks.roi, cache.layout
+
+
+def test_a_curl_past_a_mouth_larger_than_the_window_is_a_stub(board: BoardSpec) -> None:
+    # In at the near mouth, out at the far one, then a curl 14 mm in radius: it reaches
+    # more than 25 mm from the mouth (the first window) and is found in the second.
+    turn = np.linspace(0.5 * np.pi, 2.2 * np.pi, 40)
+    curl = np.array([152.0, 276.0]) + 14.0 * np.stack([np.cos(turn), np.sin(turn)], axis=1)
+    head = np.array([[300.0, 290.0], _NEAR, _FAR, [152.0, 290.0]])
+    path = np.concatenate([head, curl])
+    img, exclude, roi, layout = _stub_inputs(board, path)
+    traced = [np.array([[300.0, 290.0], _NEAR + np.array([3.0, 0.0])])]
+    stubs = tunnel_stubs(img, exclude, roi, layout, "black", False, traced)
+    assert len(stubs) == 1
+    stub = stubs[0]
+    assert float(np.hypot(*(stub[0] - _FAR))) < 6.0
+    assert float(np.hypot(*(stub[-1] - _FAR))) > 25.0
+
+
+def test_a_hook_between_a_mouth_and_a_traced_end_is_a_stub(board: BoardSpec) -> None:
+    # Out of the far mouth the cable hooks back and away; the segmentation lost the hook,
+    # the stretch after it was traced. The stub runs from the mouth to that traced end.
+    hook = np.array([[157.0, 290.0], [151.0, 286.0], [150.0, 278.0], [155.0, 270.0],
+                     [164.0, 263.0]])
+    tail = np.array([[164.0, 263.0], [176.0, 254.0], [188.0, 245.0], [200.0, 236.0]])
+    path = np.concatenate([[[300.0, 290.0], _NEAR, _FAR], hook, tail[1:]])
+    img, exclude, roi, layout = _stub_inputs(board, path)
+    traced = [np.array([[300.0, 290.0], _NEAR + np.array([3.0, 0.0])]), tail]
+    stubs = tunnel_stubs(img, exclude, roi, layout, "black", False, traced)
+    assert len(stubs) == 1
+    stub = stubs[0]
+    assert float(np.hypot(*(stub[0] - _FAR))) < 6.0
+    assert float(np.hypot(*(stub[-1] - tail[0]))) < 6.0
+    # it follows the hook, not the chord
+    d = shapely.distance(shapely.LineString([_FAR, *hook]), shapely.points(stub))
+    assert float(np.max(d)) < 3.0
