@@ -208,9 +208,10 @@ def _best_chain(pieces: list[Piece], avail: list[int], links: _Links) -> _Chain:
     """Return the chain of the pieces ``avail`` with the most length less gap cost (beam
     search over the feasible joints ``links``)."""
     ok = set(avail)
+    length = [p.length for p in pieces]
     # state: (used pieces, tail piece, its free end) -> (score, chain)
     layer: dict[tuple[frozenset[int], int, int], tuple[float, _Chain]] = {
-        (frozenset([i]), i, 1 - e): (pieces[i].length, [(i, e)]) for i in avail for e in (0, 1)}
+        (frozenset([i]), i, 1 - e): (length[i], [(i, e)]) for i in avail for e in (0, 1)}
     best = max(layer.values(), key=lambda v: v[0])
     while layer:
         nxt: dict[tuple[frozenset[int], int, int], tuple[float, _Chain]] = {}
@@ -219,7 +220,7 @@ def _best_chain(pieces: list[Piece], avail: list[int], links: _Links) -> _Chain:
                 if k in used or k not in ok:
                     continue
                 key = (used | {k}, k, 1 - ek)
-                s = score + pieces[k].length - gap_cost
+                s = score + length[k] - gap_cost
                 if key not in nxt or nxt[key][0] < s:
                     nxt[key] = (s, [*chain, (k, ek)])
         layer = dict(sorted(nxt.items(), key=lambda kv: -kv[1][0])[:BEAM])

@@ -1,0 +1,45 @@
+"""Assembly of traced pieces: one global chain over all the pieces of a cable."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from detection.assemble import Piece, assemble
+
+SIZE = (380.0, 380.0)
+
+
+def _piece(x0: float, x1: float, y: float = 190.0) -> Piece:
+    xs = np.linspace(x0, x1, max(2, int(x1 - x0) + 1))
+    return Piece(np.stack([xs, np.full_like(xs, y)], axis=1), 0.9)
+
+
+def test_short_pieces_among_many_long_ones_are_in_the_chain() -> None:
+    # One straight cable in 14 pieces: six of 20 mm on each side, two of 14 mm in the middle
+    # with 11 mm gaps around them. Without the two short ones the middle gap (61 mm) is too
+    # long to cross the open board, so the cable is one path only when they are chained too.
+    pieces, x = [], 20.0
+    for _ in range(6):
+        pieces.append(_piece(x, x + 20.0))
+        x += 22.0
+    x += 9.0
+    for _ in range(2):
+        pieces.append(_piece(x, x + 14.0))
+        x += 25.0
+    for _ in range(6):
+        pieces.append(_piece(x, x + 20.0))
+        x += 22.0
+    paths = assemble(pieces, SIZE, [])
+    assert len(paths) == 1
+    assert abs(paths[0].length - (x - 2.0 - 20.0)) < 1e-6
+    xs = paths[0].mm[:, 0]
+    assert bool(np.all(np.diff(xs) > 0) or np.all(np.diff(xs) < 0))
+
+
+def test_a_tunnel_joint_beats_a_short_covered_gap() -> None:
+    # Pieces entering both mouths of a tunnel are joined through it, end to end.
+    a = Piece(np.array([[100.0, 100.0], [160.0, 100.0]]), 0.9)
+    b = Piece(np.array([[212.0, 100.0], [300.0, 100.0]]), 0.9)
+    paths = assemble([a, b], SIZE, [((165.0, 100.0), (215.0, 100.0))])
+    assert len(paths) == 1
+    assert paths[0].length > 195.0
