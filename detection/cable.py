@@ -66,6 +66,14 @@ _EXTRA_WIDTH = 1.5
 _GROW_MARGIN_PX = 64
 #: A pixel's 4-neighbourhood (the rim of a component: its pixels with a background one).
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+_SQUARE3 = np.ones((3, 3), np.uint8)
+#: A dark contrast piece along a component's edge for this share of its length or more,
+#: with fewer lit pixels next to it than this share of its length, is its cast shadow.
+_SHADOW_HUG = 0.5
+#: ... the band along the edge, px.
+_BAND_PX = 2
+#: The lit side of a contrast cable is looked for this far (px) beside its dark side.
+_LIT_REACH_PX = 6
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
 
 
@@ -294,6 +302,27 @@ def _grow(strict: BoolArray, loose: BoolArray) -> BoolArray:
     return out
 
 
+def _board_contrast(image_bgr: UInt8Array, exclude: BoolArray | None, min_contrast: float,
+                    cell_px: int) -> tuple[npt.NDArray[np.int16], npt.NDArray[np.int16]]:
+    """Return (H, W) int16 grey level minus the board's, and the threshold of standing out.
+
+    The board's grey level is median-filtered at 1 / ``cell_px`` scale over a window wider
+    than a cable and its shadow (the excluded pixels set to the board's median first).
+    """
+    grey = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
+    hgt, wid = grey.shape
+    fill = grey.copy()
+    if exclude is not None and exclude.any() and not exclude.all():
+        fill[exclude] = np.uint8(np.median(grey[~exclude]))
+    small = cv2.resize(fill, (max(1, wid // cell_px), max(1, hgt // cell_px)),
+                       interpolation=cv2.INTER_AREA)
+    k = max(3, (int(0.06 * min(hgt, wid)) // cell_px) | 1)
+    bg_small = cv2.medianBlur(small, min(k, 255))
+    bg = cv2.resize(bg_small, (wid, hgt), interpolation=cv2.INTER_LINEAR).astype(np.int16)
+    diff = grey.astype(np.int16) - bg
+    return diff, np.maximum(12, (min_contrast * bg).astype(np.int16))
+
+
 def contrast_mask(image_bgr: UInt8Array, exclude: BoolArray | None = None, *,
                   min_contrast: float = 0.13, cell_px: int = 4) -> BoolArray:
     """Return the (H, W) bool pixels that stand out of the board's own appearance.
@@ -308,21 +337,46 @@ def contrast_mask(image_bgr: UInt8Array, exclude: BoolArray | None = None, *,
         image_bgr: (H, W, 3) uint8 BGR.
         exclude: (H, W) bool, pixels that are not the board (off the board, components).
     """
-    grey = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY)
-    hgt, wid = grey.shape
-    fill = grey.copy()
-    if exclude is not None and exclude.any() and not exclude.all():
-        fill[exclude] = np.uint8(np.median(grey[~exclude]))
-    small = cv2.resize(fill, (max(1, wid // cell_px), max(1, hgt // cell_px)),
-                       interpolation=cv2.INTER_AREA)
-    k = max(3, (int(0.06 * min(hgt, wid)) // cell_px) | 1)
-    bg_small = cv2.medianBlur(small, min(k, 255))
-    bg = cv2.resize(bg_small, (wid, hgt), interpolation=cv2.INTER_LINEAR).astype(np.int16)
-    diff = np.abs(grey.astype(np.int16) - bg)
-    out: BoolArray = diff > np.maximum(12, (min_contrast * bg).astype(np.int16))
+    diff, thr = _board_contrast(image_bgr, exclude, min_contrast, cell_px)
+    out: BoolArray = np.abs(diff) > thr
     if exclude is not None:
         out &= ~exclude
     return out
+
+
+def _drop_shadows(parts: _Parts, lit: BoolArray, exclude: BoolArray) -> None:
+    """Unkeep, in place, the components that are a component's cast shadow.
+
+    A cast shadow is darker than the board, never brighter, and lies along the component
+    that casts it: a piece running along the edge of ``exclude`` (window-sized) for at least
+    ``_SHADOW_HUG`` of its length, with hardly any lit pixel (``lit``) next to it, is one.
+    A cable has a lit side next to its dark side, and meets a component end on.
+    """
+    if not parts.kept.any():
+        return
+    box = parts.box
+    drop = exclude[box].view(np.uint8)
+    band = (cv2.dilate(drop, _SQUARE3, iterations=_BAND_PX) > 0) & (drop == 0)
+    lit_box = lit[box]
+    n = len(parts.kept)
+    contact = np.bincount(parts.labels.ravel(), weights=band.ravel(), minlength=n) / _BAND_PX
+    dt = cv2.distanceTransform(parts.closed, cv2.DIST_L2, 3)
+    hgt, wid = parts.labels.shape
+    r = _LIT_REACH_PX
+    for k in np.flatnonzero(parts.kept & (contact > 0)).tolist():
+        x, y, bw, bh, area = (int(v) for v in parts.stats[k])
+        sub = parts.labels[y : y + bh, x : x + bw] == k
+        half = float(np.percentile(dt[y : y + bh, x : x + bw][sub], 95))
+        length = area / (2.0 * max(1.0, half))
+        if contact[k] < _SHADOW_HUG * length:
+            continue
+        # the lit pixels within reach of the piece (its box grown by the reach)
+        ys = slice(max(0, y - r), min(hgt, y + bh + r))
+        xs = slice(max(0, x - r), min(wid, x + bw + r))
+        own = (parts.labels[ys, xs] == k).view(np.uint8)
+        beside = cv2.dilate(own, _SQUARE3, iterations=r) > 0
+        if int(np.count_nonzero(beside & lit_box[ys, xs])) < _SHADOW_HUG * length:
+            parts.kept[k] = False
 
 
 def segment_cable(
@@ -378,13 +432,20 @@ def segment_cable(
     max_width = max_width_frac * min(hgt, wid)
     drop = np.zeros((hgt, wid), np.bool_) if exclude is None else np.asarray(exclude, np.bool_)
     if contrast:
-        raw = contrast_mask(img, drop)
-        m, score = _cable_like(_clean(raw, min_area), min_len, min_aspect, max_width,
-                               extra_aspect)
+        diff, thr = _board_contrast(img, drop, 0.13, 4)
+        raw = (np.abs(diff) > thr) & ~drop
+        parts = _clean(raw, min_area)
+        # the lit side of a light cable on a light board may stand out only faintly
+        lit = (diff > thr // 2) & ~drop
+        _drop_shadows(parts, lit, drop)
+        m, score = _cable_like(parts, min_len, min_aspect, max_width, extra_aspect)
         if score <= 0:
             return Failure(FailureReason.NO_CABLE, f"no cable-like region of {color!r} "
                                                    "standing out of the background")
-        return m
+        # The faint lit side beside the dark one (hysteresis): the cable, not its dark side
+        # and shadow, is what the centreline runs down.
+        beside = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX) > 0
+        return m | (lit & beside)
     hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
     # 1 where the cable may be: and-ed with a class's 0 / 255 mask it gives a 0 / 1 bool one
     allowed = np.logical_not(drop).view(np.uint8)

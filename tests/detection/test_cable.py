@@ -11,6 +11,7 @@ from scipy.spatial import cKDTree
 from data.errors import InputError
 from data.types import Failure, FailureReason
 from detection.cable import CableColor, parse_color, segment_cable, trace_image
+from detection.trace import trace_mask
 
 FloatArray = npt.NDArray[np.float64]
 T = np.linspace(0.0, 1.0, 1500)
@@ -198,3 +199,41 @@ def test_two_colours_checked_without_tracing() -> None:
     out = segment_cable(img, "auto", count_paths=False)
     assert isinstance(out, Failure)
     assert out.reason is FailureReason.AMBIGUOUS_CABLE
+
+
+def test_component_shadow_is_not_cable() -> None:
+    # A clip (left out) casting a bar of shadow along its side, as wide as the cable: dark
+    # only, along the component; the cable beside it has a lit side.
+    img = white_board()
+    exclude = np.zeros(img.shape[:2], np.bool_)
+    exclude[300:340, 120:300] = True  # the clip, grown
+    img[300:340, 120:300] = (60, 60, 64)
+    shadow = np.zeros(img.shape[:2], np.uint8)
+    shadow[340:347, 122:298] = 1
+    soft = cv2.GaussianBlur(shadow.astype(np.float64), (0, 0), 1.5)
+    img[:] = np.clip(img * (1.0 - 0.35 * soft)[..., None], 0, 255).astype(np.uint8)
+    truth = draw_shaded(img, curve(y0=150.0), (240, 240, 238))
+    mask = segment_cable(img, "white", contrast=True, exclude=exclude, max_cables=None,
+                         min_length_px=20, extra_aspect=2.5)
+    assert not isinstance(mask, Failure), mask
+    assert (mask & truth).sum() / truth.sum() > 0.7
+    assert (mask & (shadow > 0)).sum() < 0.05 * shadow.sum()
+
+
+def test_contrast_cable_centre_is_between_its_sides() -> None:
+    # The dark side and the cast shadow stand out of the board more than the lit side: the
+    # mask must take the lit side too, or the centre is pulled towards the shadow.
+    rng = np.random.default_rng(7)
+    img = np.clip(np.full((480, 640, 3), 205.0) + rng.normal(0, 3, (480, 640, 3)), 0, 255
+                  ).astype(np.uint8)
+    c = curve()
+    pts = np.round(c).astype(np.int32)
+    cv2.polylines(img, [pts + np.int32(4)], False, (150, 150, 150), 11, cv2.LINE_AA)  # shadow
+    cv2.polylines(img, [pts], False, (130, 130, 130), 11, cv2.LINE_AA)  # the shaded side
+    cv2.polylines(img, [pts - np.int32(2)], False, (222, 222, 222), 5, cv2.LINE_AA)  # lit top
+    mask = segment_cable(img, "white", contrast=True)
+    assert not isinstance(mask, Failure), mask
+    paths = trace_mask(mask)
+    assert paths
+    offset = cKDTree(c).query(paths[0].points_px)[0]
+    assert float(np.median(offset)) < 3.0  # 6 px with the dark side and shadow alone
