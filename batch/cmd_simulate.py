@@ -20,6 +20,7 @@ import matplotlib
 import numpy as np
 import pyarrow as pa
 
+from batch.progress import ProgressBar
 from batch.simulate import Perception, PlannerKind, Result, protocol, run_all
 from batch.sinks import table_csv_bytes, table_parquet_bytes, to_table, write_atomic
 from data.board import BoardSpec, load_board, shape_outline
@@ -135,14 +136,20 @@ def run(args: argparse.Namespace) -> int:
         args.experiments, args.seed, args.goals, pk, Perception(args.perception),
         max_actions=args.max_actions)]
 
+    # a bar on a terminal; a line per experiment in a log
+    bar = ProgressBar(len(exps), "experiments", enabled=sys.stderr.isatty())
+
     def progress(r: Result, done: int, total: int) -> None:
         row = r.row
         state = "ok" if row["success"] else ("error" if row.get("error") else "failed")
-        print(f"[{done}/{total}] {row['planner']} #{row['experiment']} {row['goal_kind']}: "
-              f"{state}, {row['actions']} actions, {row.get('wall_s', 0.0):.1f} s",
-              file=sys.stderr, flush=True)
+        bar.update(*((1, 0) if row["success"] else (0, 1)))
+        if not bar.enabled:
+            print(f"[{done}/{total}] {row['planner']} #{row['experiment']} {row['goal_kind']}: "
+                  f"{state}, {row['actions']} actions, {row.get('wall_s', 0.0):.1f} s",
+                  file=sys.stderr, flush=True)
 
     results = run_all(exps, args.workers, keep_frames=args.filmstrips, progress=progress)
+    bar.close()
     exp_table = to_table([r.row for r in results], EXPERIMENT_SCHEMA)
     write_atomic(out / "experiments.csv", table_csv_bytes(exp_table))
     write_atomic(out / "experiments.parquet", table_parquet_bytes(exp_table))

@@ -12,7 +12,6 @@ import json
 import logging
 import os
 import platform
-import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -28,6 +27,7 @@ from batch.camera import CameraCalibration, load_camera_file
 from batch.frames import TRACEBACK_KEY, FrameProcessor, RunConfig, frame_name
 from batch.html_report import write_html_report
 from batch.inputs import Source, SourceKind, iter_source_frames, list_sources
+from batch.progress import ProgressBar
 from batch.sinks import Manifest, Row, write_atomic
 from data.errors import InputError
 
@@ -201,25 +201,6 @@ def _root(inputs: tuple[str, ...]) -> str:
     return os.path.commonpath(dirs) if dirs else os.getcwd()
 
 
-class _Progress:
-    """A one-line progress bar on stderr; silent when not enabled."""
-
-    def __init__(self, enabled: bool) -> None:
-        self.enabled, self.done, self.failed, self.t0 = enabled, 0, 0, time.perf_counter()
-
-    def update(self, n_ok: int, n_failed: int) -> None:
-        self.done += n_ok + n_failed
-        self.failed += n_failed
-        if self.enabled:
-            rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
-            sys.stderr.write(f"\r{self.done} frames, {self.failed} failed, {rate:.1f} fps ")
-            sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-
-
 def run(opts: RunOptions) -> RunSummary:
     """Run the batch; return the summary (its ``exit_code`` is 0 or 3).
 
@@ -261,7 +242,7 @@ def _run(opts: RunOptions, out: Path, t0: float) -> RunSummary:
         done = set() if opts.force else manifest.done()
         summary.skipped = len(done)
         tasks = _tasks(sources, opts.topic, done)
-        progress = _Progress(opts.progress)
+        progress = ProgressBar(None, "frames", enabled=opts.progress)
         stop = False
 
         def collect(results: list[tuple[Row, list[Row]]]) -> bool:
