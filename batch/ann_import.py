@@ -1,4 +1,4 @@
-"""Read corrected annotations (CVAT for images 1.1 XML, COCO JSON) back into ground truth.
+"""Read corrected annotations (CVAT XML, COCO JSON, Label Studio tasks) back into ground truth.
 
 The readers accept what ``batch annotate`` writes and what CVAT exports after a person
 corrected it (shapes added, moved or deleted; ``source`` "manual"). Everything is parsed and
@@ -9,6 +9,7 @@ type, a component id not on the board, or an image that is not there raises
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import xml.etree.ElementTree as ET
@@ -19,6 +20,7 @@ import cv2
 import numpy as np
 
 from batch.ann_coco import category_ids
+from batch.ann_labelstudio import read_labelstudio
 from batch.annotate import (
     BOARD_LABEL,
     CABLE_LABEL,
@@ -347,6 +349,15 @@ def _coco_component(w: str, label: str, attrs: dict[str, Any], seg: Any) -> Comp
 # --- checks and the import ------------------------------------------------------------------
 
 
+def _sized(ann: ImageAnn, dirs: list[Path]) -> ImageAnn:
+    """Return ``ann`` with the size of its image file (a format that did not give it)."""
+    found = _find_image(ann.name, dirs)
+    img = None if found is None else cv2.imread(str(found), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        return ann  # check_against names the missing file
+    return dataclasses.replace(ann, size=(int(img.shape[1]), int(img.shape[0])))
+
+
 def _find_image(name: str, dirs: list[Path]) -> Path | None:
     for d in dirs:
         for cand in (d / name, d / "images" / name, d / Path(name).name):
@@ -424,7 +435,7 @@ def _with_spec_shapes(ann: ImageAnn, board: BoardSpec | None) -> ImageAnn:
 
 
 def read_annotations(path: Path) -> list[ImageAnn]:
-    """Read a CVAT XML (``.xml``) or COCO JSON (``.json``) annotation file.
+    """Read a CVAT XML (``.xml``), COCO JSON or Label Studio tasks (``.json``) file.
 
     Raises:
         InputError: for another suffix, a missing file, or a malformed file.
@@ -435,9 +446,11 @@ def read_annotations(path: Path) -> list[ImageAnn]:
     if suffix == ".xml":
         return read_cvat(path)
     if suffix == ".json":
-        return read_coco(path)
-    raise InputError(f"{path}: unknown annotation format {suffix!r}; expected a CVAT '.xml' "
-                     "or a COCO '.json'")
+        # a COCO file is one object; Label Studio's tasks are a list
+        return read_labelstudio(path) if path.read_bytes().lstrip()[:1] == b"[" \
+            else read_coco(path)
+    raise InputError(f"{path}: unknown annotation format {suffix!r}; expected a CVAT '.xml', "
+                     "a COCO '.json' or Label Studio tasks '.json'")
 
 
 def _board_for(path: Path, anns: list[ImageAnn], board: BoardSpec | None) -> BoardSpec | None:
@@ -471,6 +484,7 @@ def import_annotations(path: Path, out_dir: Path, board: BoardSpec | None = None
     anns = read_annotations(path)
     spec = _board_for(path, anns, board)
     dirs = image_dirs or [path.parent]
+    anns = [_sized(a, dirs) if a.size == (0, 0) else a for a in anns]
     for ann in anns:
         check_against(path, ann, spec, dirs)
     outputs: list[tuple[Path, str]] = []

@@ -25,7 +25,9 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
+from urllib.parse import parse_qs, urlparse
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -36,11 +38,15 @@ from batch.annotate import (
     COMPONENT_LABELS,
     DECIMALS,
     FILE_OFFSET,
+    ComponentAnn,
     FloatArray,
     ImageAnn,
     ShapeName,
+    box_corners,
+    handedness,
     rotated_box,
 )
+from data.errors import InputError
 from data.types import FailureReason
 
 #: Shown as the predictions' model.
@@ -148,3 +154,151 @@ def labelstudio_tasks(anns: Sequence[ImageAnn],
 def labelstudio_json(anns: Sequence[ImageAnn], url_prefix: str = DEFAULT_URL_PREFIX) -> bytes:
     """Return the tasks as UTF-8 JSON bytes."""
     return (json.dumps(labelstudio_tasks(anns, url_prefix), indent=1) + "\n").encode("utf-8")
+
+
+# --- reading back -----------------------------------------------------------------------------
+
+
+def read_labelstudio(path: Path) -> list[ImageAnn]:
+    """Parse Label Studio tasks (a JSON list) written by ``batch annotate`` and corrected.
+
+    Per task the newest annotation that was not cancelled is read, else the first
+    prediction (the tasks as written). An image whose regions give no size gets (0, 0):
+    the importer takes it from the image file.
+
+    Raises:
+        InputError: for bad JSON, a task without an image, an unknown label or region type,
+            a component region without its ``component_id``, or bad coordinates.
+    """
+    try:
+        doc = json.loads(path.read_text("utf-8"))
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"{path}: cannot read: {err}") from err
+    except json.JSONDecodeError as err:
+        raise InputError(f"{path}: not valid JSON: {err}") from err
+    if not isinstance(doc, list):
+        raise InputError(f"{path}: expected a JSON list of Label Studio tasks")
+    return [_read_task(t, f"{path}: $[{i}]") for i, t in enumerate(doc)]
+
+
+def _read_task(task: Any, where: str) -> ImageAnn:
+    if not isinstance(task, dict) or not isinstance(task.get("data"), dict):
+        raise InputError(f"{where}: expected a task object with 'data'")
+    url = task["data"].get("image")
+    if not isinstance(url, str) or not url:
+        raise InputError(f"{where}.data.image: missing image")
+    query = parse_qs(urlparse(url).query)
+    name = Path(query["d"][0] if "d" in query else urlparse(url).path).name
+    done = [a for a in task.get("annotations") or []
+            if isinstance(a, dict) and not a.get("was_cancelled")]
+    source, key = (done[-1], "annotations") if done else \
+        ((task.get("predictions") or [{}])[0], "predictions")
+    results = source.get("result") if isinstance(source, dict) else None
+    if not isinstance(results, list):
+        raise InputError(f"{where}.{key}: expected a 'result' list")
+    texts: dict[tuple[str, str], str] = {}
+    for r in results:
+        if isinstance(r, dict) and r.get("type") == "textarea":
+            value = (r.get("value") or {}).get("text") or [""]
+            texts[(str(r.get("id")), str(r.get("from_name")))] = str(value[0])
+    board = str(task["data"].get("board") or "") or None
+    corners: FloatArray | None = None
+    line: FloatArray | None = None
+    seq: tuple[int, ...] | None = None
+    pending: list[tuple[dict[str, Any], dict[str, Any], tuple[int, int], str, str]] = []
+    failure: str | None = None
+    size = (0, 0)
+    for k, r in enumerate(results):
+        w = f"{where}.{key}.result[{k}]"
+        kind = r.get("type") if isinstance(r, dict) else None
+        if kind in ("textarea", None):
+            continue
+        if kind == "choices":
+            failure = str(((r.get("value") or {}).get("choices") or [""])[0]) or None
+            continue
+        if "original_width" in r and "original_height" in r:
+            size = (int(r["original_width"]), int(r["original_height"]))
+        value = r.get("value") or {}
+        rid = str(r.get("id"))
+        if kind == "polygonlabels":
+            label = (value.get("polygonlabels") or [""])[0]
+            pts = _px(value.get("points"), size, f"{w}.value.points")
+            if label == BOARD_LABEL:
+                if len(pts) != 4:
+                    raise InputError(f"{w}: the board outline needs 4 corners, got {len(pts)}")
+                corners = pts
+            elif label == CABLE_LABEL:
+                line = pts
+                text = texts.get((rid, "sequence"), "").split()
+                try:
+                    seq = tuple(int(v) for v in text) or None
+                except ValueError:
+                    raise InputError(f"{w}: sequence {' '.join(text)!r} is not integers") \
+                        from None
+            else:
+                raise InputError(f"{w}: unknown outline label {label!r}; expected "
+                                 f"{BOARD_LABEL!r} or {CABLE_LABEL!r}")
+        elif kind in ("rectanglelabels", "ellipselabels"):
+            pending.append((r, value, size, texts.get((rid, "component_id"), ""), w))
+        else:
+            raise InputError(f"{w}: unknown region type {kind!r}")
+    # box corners in the spec's order run as the board's do (``annotate.handedness``)
+    hand = handedness(corners)
+    comps = [_component(*p, hand) for p in pending]
+    detail = next((t for (rid, fn), t in texts.items() if fn == "failure_detail"), "")
+    score = source.get("score") if isinstance(source, dict) else None
+    return ImageAnn(name, size, board, corners, tuple(comps), line, seq,
+                    float(score) if isinstance(score, (int, float)) else None, failure, detail)
+
+
+def _num(v: Any, where: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise InputError(f"{where}: expected a number, got {v!r}")
+    return float(v)
+
+
+def _px(points: Any, size: tuple[int, int], where: str) -> FloatArray:
+    """Return percentages of the image size as (N, 2) float64 px (x, y)."""
+    if not isinstance(points, list) or len(points) < 2 or size == (0, 0):
+        raise InputError(f"{where}: expected at least 2 [x, y] points in % of a known image "
+                         "size")
+    W, H = size
+    xy = np.array([[_num(p[0], where), _num(p[1], where)] if isinstance(p, list) and
+                   len(p) == 2 else [math.nan, math.nan] for p in points])
+    if not np.isfinite(xy).all():
+        raise InputError(f"{where}: every point must be [x, y] numbers")
+    out: FloatArray = xy * np.array([W / 100, H / 100]) - FILE_OFFSET
+    return out
+
+
+def _component(r: dict[str, Any], value: dict[str, Any], size: tuple[int, int], cid: str,
+               where: str, hand: int) -> ComponentAnn:
+    if not cid:
+        raise InputError(f"{where}: no component_id text for this region")
+    kind = r["type"]
+    label = (value.get(kind) or [""])[0]
+    if label not in COMPONENT_LABELS:
+        raise InputError(f"{where}: unknown component label {label!r}; expected one of "
+                         f"{', '.join(map(repr, COMPONENT_LABELS))}")
+    if size == (0, 0):
+        raise InputError(f"{where}: no original_width / original_height")
+    W, H = size
+    x, y = _num(value.get("x"), f"{where}.value.x"), _num(value.get("y"), f"{where}.value.y")
+    angle = _num(value.get("rotation", 0.0), f"{where}.value.rotation")
+    if kind == "rectanglelabels":
+        w = _num(value.get("width"), f"{where}.value.width") * W / 100
+        h = _num(value.get("height"), f"{where}.value.height") * H / 100
+        if w <= 0 or h <= 0:
+            raise InputError(f"{where}: empty box {w!r} x {h!r} px")
+        t = math.radians(angle)  # x, y: the top-left corner the box turns about
+        cx = x * W / 100 - FILE_OFFSET + 0.5 * w * math.cos(t) - 0.5 * h * math.sin(t)
+        cy = y * H / 100 - FILE_OFFSET + 0.5 * w * math.sin(t) + 0.5 * h * math.cos(t)
+        return ComponentAnn(cid, label, ShapeName.RECT, False, (cx, cy),
+                            corners_px=box_corners((cx, cy), (w, h), angle, hand))
+    rx = _num(value.get("radiusX"), f"{where}.value.radiusX") * W / 100
+    ry = _num(value.get("radiusY"), f"{where}.value.radiusY") * H / 100
+    if ry > rx:  # keep (major, minor)
+        rx, ry, angle = ry, rx, angle + 90.0
+    return ComponentAnn(cid, label, ShapeName.CIRCLE, False,
+                        (x * W / 100 - FILE_OFFSET, y * H / 100 - FILE_OFFSET),
+                        semi_axes_px=(rx, ry), angle_deg=angle % 180.0)

@@ -9,8 +9,9 @@ Export (``batch annotate INPUT... --out DIR --format cvat|coco|labelstudio``) wr
     tasks.json               --format labelstudio: tasks with predictions
     labelstudio_config.xml   --format labelstudio: the labelling interface for them
 
-Import (``batch annotate --import FILE --out DIR``) writes ``truth/<stem>.json`` per image,
-in the format ``batch synth`` writes, after the whole file has been read and checked.
+Import (``batch annotate --import FILE --out DIR``: CVAT XML, COCO JSON or Label Studio
+tasks) writes ``truth/<stem>.json`` per image, in the format ``batch synth`` writes, after the
+whole file has been read and checked.
 """
 
 from __future__ import annotations

@@ -136,6 +136,53 @@ def test_cvat_round_trip(scenes: tuple[Path, list[dict[str, Any]]], tmp_path: Pa
         _assert_truth_close(got[f"scene_{k}"], want, BOX_TOL_PX)
 
 
+def test_labelstudio_round_trip_with_a_corrected_annotation(
+        scenes: tuple[Path, list[dict[str, Any]]], tmp_path: Path) -> None:
+    d, truths = scenes
+    tasks = labelstudio_tasks(_anns(truths))
+    # a person corrected the first image: Label Studio stores it as an annotation next to
+    # the prediction; the newest one not cancelled wins
+    first = tasks[0]
+    corrected = json.loads(json.dumps(first["predictions"][0]["result"]))
+    cable = next(r for r in corrected if r.get("value", {}).get("polygonlabels") == ["cable"])
+    cable["value"]["points"] = cable["value"]["points"][::-1]  # redrawn the other way round
+    first["annotations"] = [{"result": [], "was_cancelled": True},
+                            {"result": corrected, "was_cancelled": False}]
+    path = d / "tasks.json"
+    path.write_text(json.dumps(tasks))
+    written, _warnings = import_annotations(path, tmp_path)
+    assert [p.name for p in written] == [f"scene_{k}.json" for k in range(3)]
+    got = _imported(tmp_path)
+    for k, want in enumerate(truths):
+        g = got[f"scene_{k}"]
+        if k == 0:  # the corrected cable runs the other way: compare it reversed
+            g["cable"]["centreline_px"] = g["cable"]["centreline_px"][::-1]
+            g["cable"]["centreline_mm"] = g["cable"]["centreline_mm"][::-1]
+            g["sequence"] = g["sequence"][::-1]
+        _assert_truth_close(g, want, BOX_TOL_PX)
+
+
+def test_malformed_labelstudio(scenes: tuple[Path, list[dict[str, Any]]],
+                               tmp_path: Path) -> None:
+    d, truths = scenes
+    tasks = labelstudio_tasks(_anns(truths))
+    bad = d / "bad_ls.json"
+    t1 = json.loads(json.dumps(tasks))
+    comp = t1[1]["predictions"][0]["result"][1]  # the first component's region
+    comp["value"][comp["type"]] = ["widget"]
+    bad.write_text(json.dumps(t1))
+    _expect_error(bad, tmp_path / "o1", "$[1].predictions.result[1]", "'widget'")
+    t2 = json.loads(json.dumps(tasks))
+    del t2[2]["data"]["image"]
+    bad.write_text(json.dumps(t2))
+    _expect_error(bad, tmp_path / "o2", "$[2].data.image")
+    t3 = json.loads(json.dumps(tasks))
+    board = t3[0]["predictions"][0]["result"][0]
+    board["value"]["points"] = board["value"]["points"][:3]
+    bad.write_text(json.dumps(t3))
+    _expect_error(bad, tmp_path / "o3", "$[0].predictions.result[0]", "4 corners")
+
+
 # pycocotools 2.0.11's mask decoding calls np.array(copy=False) on numpy 2.4 (its own code)
 @pytest.mark.filterwarnings(
     "ignore:__array__ implementation doesn't accept a copy keyword:DeprecationWarning")
