@@ -162,6 +162,20 @@ def test_labelstudio_round_trip_with_a_corrected_annotation(
         _assert_truth_close(g, want, BOX_TOL_PX)
 
 
+def test_labelstudio_task_without_regions_takes_the_image_size(
+        scenes: tuple[Path, list[dict[str, Any]]], tmp_path: Path) -> None:
+    d, truths = scenes
+    tasks = labelstudio_tasks(_anns(truths))[:1]
+    tasks[0]["predictions"][0]["result"] = [  # a frame the detector failed on, as written
+        {"id": "failure", "from_name": "failure", "to_name": "image", "type": "choices",
+         "value": {"choices": ["no_cable"]}}]
+    path = d / "failed_ls.json"
+    path.write_text(json.dumps(tasks))
+    written, _ = import_annotations(path, tmp_path)
+    (truth,) = [json.loads(p.read_text()) for p in written]
+    assert truth["image_size"] == truths[0]["image_size"]  # from the file: no region has it
+
+
 def test_malformed_labelstudio(scenes: tuple[Path, list[dict[str, Any]]],
                                tmp_path: Path) -> None:
     d, truths = scenes
