@@ -29,16 +29,9 @@ from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
-from routing.lookahead import (
-    GeometricPredictor,
-    Move,
-    PhysicsPredictor,
-    Predictor,
-    choose_move,
-    next_paper_move,
-    oracle_predictor,
-)
+from routing.lookahead import Move, choose_move, next_paper_move
 from routing.planner import plan
+from routing.predict import GeometricPredictor, PhysicsPredictor, Predictor, oracle_predictor
 
 FloatArray = npt.NDArray[np.float64]
 

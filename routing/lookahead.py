@@ -8,36 +8,29 @@ offers multi-edit candidates (drag a free cable end to the goal's end; move a wh
 stretch between two fixed points at once; put the cable's point at 1/4, 1/2, 3/4 of its
 length onto the goal path's point at the same fraction; lead a free end through a tunnel the
 goal passes and the cable misses), predicts each candidate's resulting
-cable with a model (:class:`PhysicsPredictor`: a coarse cable simulation on the observed
-path whose parameters differ from the world's, or with :func:`oracle_predictor` the world's
-own physics, an upper bound; :class:`GeometricPredictor`: a rope model from the board
-geometry and the observed cable only; or :func:`predict_path`: follow-the-leader on the
-polyline, components ignored), encodes the prediction and executes the candidate whose
+cable with a model (``routing.predict``: a coarse, mis-set cable simulation; the world's
+own physics; a rope model of the board geometry; or follow-the-leader on the polyline),
+encodes the prediction and executes the candidate whose
 predicted remaining modified-Levenshtein cost is lowest, skipping the moves that the caller
 saw fail from the same state (``tabu``). Pure with respect to its inputs: it never touches
-the caller's simulation.
-
->>> path = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
->>> predict_path(path, Move((30.0, 0.0), (30.0, 10.0), ())).round(1)[-1].tolist()
-[30.0, 10.0]
+the caller's simulation. The predictors are in :mod:`routing.predict`.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Collection, Iterator
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from data.board import XY, BoardSpec, Circle, Rect, shape_outline
-from data.sim import CableSim, SimParams
-from data.sim_geometry import tunnel_geometry
+from data.board import XY
 from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.levenshtein import align
+from routing.predict import Predictor, arc_lengths, predict_path, resample_path
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -48,8 +41,6 @@ REACH_MARGIN = 1.05
 SAME_MOVE_MM = 5.0
 #: Place points (mm) that agree to this are one move in a revisited state (``place_key``).
 TABU_MM = 10.0
-#: Follow-the-leader passes between two fixed points.
-_PASSES = 8
 
 
 @dataclass(frozen=True)
@@ -90,11 +81,6 @@ class Move:
         return (self.label, round(self.place_mm[0] / TABU_MM), round(self.place_mm[1] / TABU_MM))
 
 
-def _cumlen(path: FloatArray) -> FloatArray:
-    out: FloatArray = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
-    return out
-
-
 def arc_position(path: FloatArray, xy: XY, cum: FloatArray | None = None) -> float:
     """Return the arc length (mm) along ``path`` ((N, 2) float64 mm) of the point nearest xy.
 
@@ -107,7 +93,7 @@ def arc_position(path: FloatArray, xy: XY, cum: FloatArray | None = None) -> flo
     t = np.clip(((p - a) * d).sum(axis=1) / ll, 0.0, 1.0)
     q = a + t[:, None] * d
     k = int(np.argmin(np.hypot(*(q - p).T)))
-    arc = _cumlen(path) if cum is None else cum
+    arc = arc_lengths(path) if cum is None else cum
     return float(arc[k] + t[k] * math.sqrt(ll[k]))
 
 
@@ -115,7 +101,7 @@ def reachable_holds(path: FloatArray, pick: XY, place: XY,
                     holds: Collection[XY | None], cum: FloatArray | None = None
                     ) -> tuple[XY, ...]:
     """Return the holds whose cable to the pick (arc length) can reach the place point."""
-    arc = _cumlen(path) if cum is None else cum
+    arc = arc_lengths(path) if cum is None else cum
     s_pick = arc_position(path, pick, arc)
     out = []
     for h in holds:
@@ -184,7 +170,7 @@ def thread_move(graph: RegionGraph, plan: Plan, current: Encoding) -> Move | Non
                 or graph.tunnel(a).component_id in have:
             continue
         pa, pb = np.asarray(graph.tunnel(a).xy), np.asarray(graph.tunnel(b).xy)
-        length = float(_cumlen(path)[-1])
+        length = float(arc_lengths(path)[-1])
         if j < len(goal) - 2 - j:  # the start end: in by b's mouth, out by a's
             pick, into, out = _point(path, END_GRASP_MM), pb, pa
         else:  # the last end: in by a's mouth, out by b's
@@ -195,65 +181,6 @@ def thread_move(graph: RegionGraph, plan: Plan, current: Encoding) -> Move | Non
         return Move(pick, (float(place[0]), float(place[1])), (), "thread", "multi",
                     ((float(via[0]), float(via[1])),))
     return None
-
-
-# --- prediction ----------------------------------------------------------------------------
-
-
-def _follow(pts: FloatArray, seg: FloatArray, start: int, stop: int) -> None:
-    """Pull ``pts[start + step ...]`` towards ``pts[start]`` until ``stop`` (in place).
-
-    A point further than its segment length from its (moved) neighbour is pulled onto the
-    line to it; closer points keep their place (slack stays where it is, friction).
-    """
-    step = 1 if stop > start else -1
-    for k in range(start + step, stop + step, step):
-        prev = k - step
-        length = seg[min(k, prev)]
-        d = pts[k] - pts[prev]
-        dist = math.hypot(d[0], d[1])
-        if dist > length:
-            pts[k] = pts[prev] + d * (length / dist)
-
-
-def predict_path(path: FloatArray, move: Move) -> FloatArray:
-    """Predict the cable after ``move``, ignoring the components.
-
-    The vertex nearest the pick goes to the place point; each side is pulled after it
-    (follow-the-leader) up to the nearest held vertex on that side, or to the free end; a
-    stretch between the pick and a hold is relaxed between the two fixed points.
-
-    Args:
-        path: (N, 2) float64 current centreline, board frame, mm.
-
-    Returns:
-        (N, 2) float64 predicted centreline, mm.
-    """
-    pts = np.array(path, dtype=np.float64)
-    n = len(pts)
-    if n < 2:
-        return pts
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    p = int(np.argmin(np.hypot(*(pts - np.asarray(move.pick_mm)).T)))
-    held = sorted({int(np.argmin(np.hypot(*(pts - np.asarray(h)).T))) for h in move.holds_mm}
-                  - {p})
-    lo = max((h for h in held if h < p), default=None)
-    hi = min((h for h in held if h > p), default=None)
-    pts[p] = move.place_mm
-    for end, hold in ((0, lo), (n - 1, hi)):
-        stop = end if hold is None else hold
-        if stop == p:
-            continue
-        if hold is None:
-            _follow(pts, seg, p, stop)
-            continue
-        fixed = pts[hold].copy()
-        for _ in range(_PASSES):  # FABRIK between the two fixed points
-            _follow(pts, seg, p, hold)
-            pts[hold] = fixed
-            _follow(pts, seg, hold, p)
-            pts[p] = move.place_mm
-    return pts
 
 
 def predicted_cost(graph: RegionGraph, path: FloatArray, move: Move,
@@ -271,12 +198,12 @@ def _goal_path(plan: Plan, goal: Encoding) -> tuple[FloatArray, FloatArray]:
     """Return the goal path and element spans in the plan's matched orientation."""
     if not plan.reversed:
         return goal.path_mm, goal.spans_mm
-    length = float(_cumlen(goal.path_mm)[-1])
+    length = float(arc_lengths(goal.path_mm)[-1])
     return goal.path_mm[::-1].copy(), length - goal.spans_mm[::-1, ::-1]
 
 
 def _point(path: FloatArray, s: float) -> XY:
-    cum = _cumlen(path)
+    cum = arc_lengths(path)
     s = min(max(s, 0.0), float(cum[-1]))
     return (float(np.interp(s, cum, path[:, 0])), float(np.interp(s, cum, path[:, 1])))
 
@@ -290,7 +217,7 @@ def multi_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     matched = [(int(i), int(j)) for op, i, j, _ in ops.tolist() if op == 0]
     gpath, gspans = _goal_path(plan, goal)
     cpath, cspans = current.path_mm, current.spans_mm
-    c_len, g_len = float(_cumlen(cpath)[-1]), float(_cumlen(gpath)[-1])
+    c_len, g_len = float(arc_lengths(cpath)[-1]), float(arc_lengths(gpath)[-1])
     out: list[Move] = []
 
     def mid(spans: FloatArray, k: int) -> float:
@@ -323,15 +250,6 @@ def multi_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     return out
 
 
-#: Predictor: the cable after a move, from the cable before it ((N, 2) float64 mm each).
-Predictor = Callable[[FloatArray, Move], FloatArray]
-#: The ``lookahead`` planner's cable model: not the simulated world's physics (10 mm
-#: segments, ``SimParams()``) but a coarser cable with parameters set 20-50 % off the world's,
-#: as a model identified roughly on a real cable would be. ``oracle_predictor`` is the
-#: world's own physics: an upper bound of what a model buys.
-MODEL_SEGMENT_MM = 20.0
-MODEL_PARAMS = SimParams(friction_coeff=0.4, bend_stiffness=0.45, bend_damping=0.75,
-                         lifted_friction=0.15)
 #: Weight (per mm of mean distance to the goal path) of the shape term that breaks ties
 #: between candidates predicted to leave the same edit cost.
 SHAPE_WEIGHT = 1.0 / 1000.0
@@ -341,46 +259,13 @@ CORRESPONDENCE = (0.25, 0.5, 0.75)
 PLAN_CANDIDATES = 2
 
 
-class PhysicsPredictor:
-    """Predict a move's result with a cable simulation laid along the observed path.
-
-    By default the model cable (``MODEL_SEGMENT_MM``, ``MODEL_PARAMS``) is coarser than the
-    world's and its parameters are off; the board is the graph's. Pure with respect to the
-    caller: each call builds its own simulation.
-    """
-
-    def __init__(self, board: BoardSpec, segment_mm: float = MODEL_SEGMENT_MM,
-                 params: SimParams = MODEL_PARAMS) -> None:
-        self.board, self.segment_mm, self.params = board, segment_mm, params
-
-    def __call__(self, path: FloatArray, move: Move) -> FloatArray:
-        """Return the predicted centreline: (M, 2) float64 board mm."""
-        sim = CableSim(self.board, path, segment_mm=self.segment_mm, params=self.params)
-        sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm),
-                       via_mm=list(move.via_mm))
-        return sim.path_mm()
-
-
-def oracle_predictor(board: BoardSpec) -> PhysicsPredictor:
-    """Return a predictor with the simulated world's own physics (an upper bound)."""
-    return PhysicsPredictor(board, segment_mm=10.0, params=SimParams())
-
-
-def _resample(path: FloatArray, n: int) -> FloatArray:
-    cum = _cumlen(path)
-    s = np.linspace(0.0, float(cum[-1]), n)
-    out: FloatArray = np.stack([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])],
-                               axis=1)
-    return out
-
-
 def shape_distance(path: FloatArray, goal_path: FloatArray, n: int = 32) -> float:
     """Return the mean distance (mm) between points at equal arc-length fractions.
 
     Args:
         path, goal_path: (N, 2) and (M, 2) float64 board mm, in matched orientation.
     """
-    a, b = _resample(path, n), _resample(goal_path, n)
+    a, b = resample_path(path, n), resample_path(goal_path, n)
     return float(np.hypot(*(a - b).T).mean())
 
 
@@ -391,7 +276,7 @@ def correspondence_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[
     """
     gpath, _ = _goal_path(plan, goal)
     cpath = current.path_mm
-    c_len, g_len = float(_cumlen(cpath)[-1]), float(_cumlen(gpath)[-1])
+    c_len, g_len = float(arc_lengths(cpath)[-1]), float(arc_lengths(gpath)[-1])
     holds = [(a.fixed_before_mm, a.fixed_after_mm) for a in plan.actions[:1]]
     out = []
     for f in CORRESPONDENCE:
@@ -402,184 +287,6 @@ def correspondence_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[
             if kept:
                 out.append(Move(pick, place, kept, "match"))
     return out
-
-
-# --- geometric prediction: a rope dragged among the board's components ---------------------
-
-#: Cable radius (mm) the geometric model inflates the components by.
-GEO_CABLE_RADIUS_MM = 2.5
-#: Segment length (mm) of the geometric model's cable.
-GEO_SEGMENT_MM = 10.0
-#: Largest carry increment (mm): below a peg's inflated radius, so no point jumps through one.
-GEO_STEP_MM = 5.0
-#: Arc length (mm) either side of the grasp that is lifted over the components while carried.
-GEO_LIFT_MM = 30.0
-#: Relaxation passes after lowering (projection out of components, then length constraints).
-GEO_SETTLE_PASSES = 3
-#: Sides of the polygon that stands for a circle or ellipse that is not a peg.
-_GEO_SIDES = 12
-
-
-class GeometricPredictor:
-    """Predict a move's result from the board geometry and the observed cable alone.
-
-    A rope model, no simulator: the cable is resampled to ``segment_mm`` links; the grasped
-    link is carried to the place point in increments of at most ``step_mm``; after each, the
-    links between the grasp and the nearest held link (or the free end) on each side are
-    pulled after it (follow-the-leader: a link further than its length from its neighbour is
-    pulled onto the line to it, slack stays where it lies), held links stay put, and every
-    link outside the lifted part (``lift_mm`` of arc either side of the grasp) is pushed out
-    of the components, inflated by ``cable_radius_mm`` (pegs as circles, the others as convex
-    polygons). So a cable wrapped around a peg stays wrapped and slides around it, one pulled
-    past a peg slides off it, and a free end drags behind along the old path. A link lying
-    under a tunnel when the move starts is not pushed out of that tunnel (it may slide out of
-    it along the cable). After the place, the lifted part is lowered: a few passes of
-    push-out and length constraints.
-
-    Pure: no state between calls; about 2-6 ms per move here (numpy + Python floats).
-    """
-
-    def __init__(self, board: BoardSpec, *, segment_mm: float = GEO_SEGMENT_MM,
-                 step_mm: float = GEO_STEP_MM, lift_mm: float = GEO_LIFT_MM,
-                 cable_radius_mm: float = GEO_CABLE_RADIUS_MM) -> None:
-        self.segment_mm, self.step_mm, self.lift_mm = segment_mm, step_mm, lift_mm
-        centres, radii, polys, tunnel = [], [], [], []
-        mouths: list[FloatArray] = []
-        halves: list[float] = []
-        for comp in board.components:
-            shape = comp.shape
-            if isinstance(shape, Circle) and comp.tunnel is None:
-                centres.append(shape.center)
-                radii.append(shape.radius + cable_radius_mm)
-                continue
-            ring = shape_outline(shape, None if isinstance(shape, Rect) else _GEO_SIDES)
-            polys.append(ring)
-            tunnel.append(comp.tunnel is not None)
-            if comp.tunnel is None:
-                mouths.append(np.full((2, 2), np.inf))
-                halves.append(0.0)
-            else:
-                mouths.append(np.asarray(comp.tunnel.entrances, dtype=np.float64))
-                halves.append(tunnel_geometry(comp).mouth_half_mm + cable_radius_mm)
-        #: (C, 2) peg centres mm, (C,) inflated radii mm.
-        self.centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
-        self.radii = np.asarray(radii, dtype=np.float64)
-        k = max((len(r) for r in polys), default=1)
-        normals = np.zeros((len(polys), k, 2))
-        offsets = np.full((len(polys), k), np.inf)  # padding: a side that is never the worst
-        for j, ring in enumerate(polys):
-            edge = np.roll(ring, -1, axis=0) - ring
-            n = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for a CCW ring
-            n /= np.hypot(*n.T)[:, None]
-            normals[j, :len(ring)] = n
-            offsets[j, :len(ring)] = (n * ring).sum(axis=1) + cable_radius_mm
-        #: (P, K, 2) outward unit normals, (P, K) offsets mm (inflated): inside <=> n.x < d.
-        self.normals, self.offsets = normals, offsets
-        self.tunnel = np.asarray(tunnel, dtype=bool)
-        #: (P, 2, 2) entrance points mm (inf for solid components), (P,) mouth half-widths mm.
-        self.mouths = np.asarray(mouths, dtype=np.float64).reshape(-1, 2, 2)
-        self.mouth_half = np.asarray(halves, dtype=np.float64)
-        self.cable_radius_mm = cable_radius_mm
-
-    def _signed(self, pts: FloatArray) -> tuple[FloatArray, npt.NDArray[np.intp]]:
-        """Return per link and polygon the largest n.x - d ((N, P), < 0 inside) and its side."""
-        s = np.einsum("nd,pkd->npk", pts, self.normals) - self.offsets[None]
-        return s.max(axis=2), s.argmax(axis=2)
-
-    def _push_out(self, pts: FloatArray, active: npt.NDArray[np.bool_],
-                  exempt: npt.NDArray[np.bool_]) -> None:
-        """Move the active links ((N,) bool) out of the inflated components (in place)."""
-        if len(self.radii):
-            d = pts[:, None, :] - self.centres[None]
-            dist = np.hypot(d[..., 0], d[..., 1])
-            inside = (dist < self.radii[None]) & active[:, None]
-            for i, c in zip(*np.nonzero(inside), strict=True):
-                r = dist[i, c]
-                u = d[i, c] / r if r > 1e-9 else np.array([1.0, 0.0])
-                pts[i] = self.centres[c] + u * self.radii[c]
-        if len(self.offsets):
-            worst, side = self._signed(pts)
-            # flags, as a tunnel's: a link at a mouth may slide in; one that left, is out
-            at_mouth = (np.hypot(*(pts[:, None, None, :] - self.mouths[None]).transpose(
-                3, 0, 1, 2)).min(axis=2) < self.mouth_half[None]) & self.tunnel[None]
-            exempt |= at_mouth & active[:, None]
-            exempt &= (worst + self.cable_radius_mm < 0) | at_mouth
-            inside = (worst < 0) & active[:, None] & ~exempt
-            for i, j in zip(*np.nonzero(inside), strict=True):
-                pts[i] -= worst[i, j] * self.normals[j, side[i, j]]
-
-    def __call__(self, path: FloatArray, move: Move) -> FloatArray:
-        """Return the predicted centreline: (M, 2) float64 board mm."""
-        length = float(_cumlen(path)[-1])
-        n_seg = max(2, round(length / self.segment_mm))
-        pts = _resample(path, n_seg + 1)
-        n = len(pts)
-        seg = float(length / n_seg)
-        p = int(np.argmin(np.hypot(*(pts - np.asarray(move.pick_mm)).T)))
-        held = sorted({int(np.argmin(np.hypot(*(pts - np.asarray(h)).T)))
-                       for h in move.holds_mm} - {p})
-        lo = max((h for h in held if h < p), default=0)
-        hi = min((h for h in held if h > p), default=n - 1)
-        fixed = {h: (float(pts[h, 0]), float(pts[h, 1])) for h in held}
-        if len(self.offsets):  # links under a tunnel (footprint, not inflated) stay under it
-            worst, _ = self._signed(pts)
-            exempt = ((worst + self.cable_radius_mm) < 0) & self.tunnel[None]
-        else:
-            exempt = np.zeros((n, 0), dtype=bool)
-        lift = int(self.lift_mm // seg)
-        idx = np.arange(n)
-        ground = np.abs(idx - p) > lift
-        for h in held:
-            ground[h] = False
-        start = pts[p].copy()
-        goal = np.asarray(move.place_mm, dtype=np.float64)
-        steps = max(1, math.ceil(math.dist(start, goal) / self.step_mm))
-        xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
-        for k in range(1, steps + 1):
-            gx, gy = start + (goal - start) * (k / steps)
-            xs[p], ys[p] = float(gx), float(gy)
-            _drag(xs, ys, seg, p, lo, fixed)
-            _drag(xs, ys, seg, p, hi, fixed)
-            pts[:, 0], pts[:, 1] = xs, ys
-            self._push_out(pts, ground, exempt)
-            xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
-        free = np.ones(n, dtype=bool)
-        for h in held:
-            free[h] = False
-        for _ in range(GEO_SETTLE_PASSES):  # lower the lifted part
-            self._push_out(pts, free, exempt)
-            xs, ys = pts[:, 0].tolist(), pts[:, 1].tolist()
-            _drag(xs, ys, seg, p, lo, fixed)
-            _drag(xs, ys, seg, p, hi, fixed)
-            pts[:, 0], pts[:, 1] = xs, ys
-        return pts
-
-
-def _drag(xs: list[float], ys: list[float], seg: float, p: int, stop: int,
-          fixed: dict[int, tuple[float, float]]) -> None:
-    """Pull links ``p +- 1 ... stop`` after link ``p`` (in place); a held ``stop`` stays.
-
-    Follow-the-leader towards ``stop``; when ``stop`` is held, a backward pass from it
-    (FABRIK) restores its place, and the link next to the grasp may be left longer.
-    """
-    if stop == p:
-        return
-    step = 1 if stop > p else -1
-    for k in range(p + step, stop + step, step):
-        q = k - step
-        dx, dy = xs[k] - xs[q], ys[k] - ys[q]
-        d = math.hypot(dx, dy)
-        if d > seg:
-            xs[k], ys[k] = xs[q] + dx * seg / d, ys[q] + dy * seg / d
-    if stop not in fixed:
-        return
-    xs[stop], ys[stop] = fixed[stop]
-    for k in range(stop - step, p, -step):
-        q = k + step
-        dx, dy = xs[k] - xs[q], ys[k] - ys[q]
-        d = math.hypot(dx, dy)
-        if d > seg:
-            xs[k], ys[k] = xs[q] + dx * seg / d, ys[q] + dy * seg / d
 
 
 @dataclass(frozen=True)

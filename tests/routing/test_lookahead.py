@@ -12,20 +12,18 @@ from data.types import RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.lookahead import (
-    GeometricPredictor,
     Move,
     arc_position,
     choose_move,
     correspondence_moves,
     next_paper_move,
-    oracle_predictor,
     paper_moves,
-    predict_path,
     reachable_holds,
     shape_distance,
     thread_move,
 )
 from routing.planner import plan
+from routing.predict import GeometricPredictor, oracle_predictor, predict_path
 
 
 def _graph(*centres_y: float) -> RegionGraph:
