@@ -33,6 +33,7 @@ from batch.annotate import (
     ShapeName,
     box_corners,
     handedness,
+    read_json,
     truth_from_ann,
 )
 from batch.sinks import write_atomic
@@ -233,12 +234,7 @@ def read_coco(path: Path) -> list[ImageAnn]:
         InputError: for bad JSON, a missing key, an unknown category, an annotation of an
             unknown image, or bad coordinates.
     """
-    try:
-        doc = json.loads(path.read_text("utf-8"))
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"{path}: cannot read: {err}") from err
-    except json.JSONDecodeError as err:
-        raise InputError(f"{path}: not valid JSON: {err}") from err
+    doc = read_json(path)
     if not isinstance(doc, dict):
         raise InputError(f"{path}: expected a COCO object with 'images', 'annotations' and "
                          "'categories'")

@@ -44,6 +44,7 @@ from batch.annotate import (
     ShapeName,
     box_corners,
     handedness,
+    read_json,
     rotated_box,
 )
 from data.errors import InputError
@@ -170,12 +171,7 @@ def read_labelstudio(path: Path) -> list[ImageAnn]:
         InputError: for bad JSON, a task without an image, an unknown label or region type,
             a component region without its ``component_id``, or bad coordinates.
     """
-    try:
-        doc = json.loads(path.read_text("utf-8"))
-    except (OSError, UnicodeDecodeError) as err:
-        raise InputError(f"{path}: cannot read: {err}") from err
-    except json.JSONDecodeError as err:
-        raise InputError(f"{path}: not valid JSON: {err}") from err
+    doc = read_json(path)
     if not isinstance(doc, list):
         raise InputError(f"{path}: expected a JSON list of Label Studio tasks")
     return [_read_task(t, f"{path}: $[{i}]") for i, t in enumerate(doc)]

@@ -16,6 +16,7 @@ import, in one place each.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -320,6 +321,20 @@ def _pair(value: Any, where: str) -> XY:
 def _short(value: Any) -> str:
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+def read_json(path: Path) -> Any:
+    """Return the parsed JSON of an annotation file.
+
+    Raises:
+        InputError: naming the file, when it cannot be read or is not valid JSON.
+    """
+    try:
+        return json.loads(path.read_text("utf-8"))
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"{path}: cannot read: {err}") from err
+    except json.JSONDecodeError as err:
+        raise InputError(f"{path}: not valid JSON: {err}") from err
 
 
 def ann_from_truth(truth: Any, source: str = "truth") -> ImageAnn:
