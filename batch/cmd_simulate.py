@@ -70,7 +70,7 @@ def register(sub: Any) -> None:
     p.add_argument("--goals", default="both", choices=("random", "curated", "both"))
     p.add_argument("--perception", default="state", choices=[k.value for k in Perception])
     p.add_argument("--planner", default="paper", metavar="NAME[,NAME]",
-                   help="paper, lookahead (predicts with a coarse cable model whose "
+                   help="paper, lookahead (predicts with a cable model whose "
                         "parameters differ from the world's), lookahead-oracle (predicts "
                         "with the world's own physics: an upper bound), lookahead-geo "
                         "(geometric rope model); comma-separated: run on the same "

@@ -50,7 +50,7 @@ class PlannerKind(StrEnum):
     """Which action to execute each iteration."""
 
     PAPER = "paper"  # the plan's first action, as the paper
-    LOOKAHEAD = "lookahead"  # cheapest predicted result, by a coarse, mis-set cable model
+    LOOKAHEAD = "lookahead"  # cheapest predicted result, by a mis-set cable model
     LOOKAHEAD_ORACLE = "lookahead-oracle"  # the same, predicted by the world's own physics
     LOOKAHEAD_GEO = "lookahead-geo"  # cheapest predicted result, by the geometric rope model
 

@@ -8,7 +8,7 @@ offers multi-edit candidates (drag a free cable end to the goal's end; move a wh
 stretch between two fixed points at once; put the cable's point at 1/4, 1/2, 3/4 of its
 length onto the goal path's point at the same fraction; lead a free end through a tunnel the
 goal passes and the cable misses), predicts each candidate's resulting
-cable with a model (``routing.predict``: a coarse, mis-set cable simulation; the world's
+cable with a model (``routing.predict``: a mis-set cable simulation; the world's
 own physics; a rope model of the board geometry; or follow-the-leader on the polyline),
 encodes the prediction and executes the candidate whose
 predicted remaining modified-Levenshtein cost is lowest, skipping the moves that the caller

@@ -2,8 +2,8 @@
 
 - :func:`predict_path`: follow-the-leader on the polyline, components ignored;
 - :class:`GeometricPredictor`: a rope dragged among the board's components (geometry only);
-- :class:`PhysicsPredictor`: a cable simulation laid along the observed path; by default a
-  coarse one whose parameters are off the simulated world's (``MODEL_PARAMS``), with
+- :class:`PhysicsPredictor`: a cable simulation laid along the observed path; by default one
+  whose parameters are off the simulated world's (``MODEL_PARAMS``), with
   :func:`oracle_predictor` the world's own physics (an upper bound of what a model buys).
 
 >>> from routing.lookahead import Move
@@ -107,19 +107,19 @@ def predict_path(path: FloatArray, move: Move) -> FloatArray:
 
 #: Predictor: the cable after a move, from the cable before it ((N, 2) float64 mm each).
 Predictor = Callable[[FloatArray, "Move"], FloatArray]
-#: The ``lookahead`` planner's cable model: not the simulated world's physics (10 mm
-#: segments, ``SimParams()``) but a coarser cable with parameters set 20-50 % off the world's,
-#: as a model identified roughly on a real cable would be. ``oracle_predictor`` is the
-#: world's own physics: an upper bound of what a model buys.
-MODEL_SEGMENT_MM = 20.0
+#: The ``lookahead`` planner's cable model: not the simulated world's physics
+#: (``SimParams()``) but its friction, bend stiffness and damping and lifted friction set
+#: 20-50 % off, as a model identified roughly on a real cable would be; 10 mm segments (20 mm
+#: measured worse, docs/simulation.md). ``oracle_predictor`` is the world's own physics: an
+#: upper bound of what a model buys.
+MODEL_SEGMENT_MM = 10.0
 MODEL_PARAMS = SimParams(friction_coeff=0.4, bend_stiffness=0.45, bend_damping=0.75,
                          lifted_friction=0.15)
 class PhysicsPredictor:
     """Predict a move's result with a cable simulation laid along the observed path.
 
-    By default the model cable (``MODEL_SEGMENT_MM``, ``MODEL_PARAMS``) is coarser than the
-    world's and its parameters are off; the board is the graph's. Pure with respect to the
-    caller: each call builds its own simulation.
+    By default the model cable's parameters (``MODEL_PARAMS``) are off the world's; the board
+    is the graph's. Pure with respect to the caller: each call builds its own simulation.
     """
 
     def __init__(self, board: BoardSpec, segment_mm: float = MODEL_SEGMENT_MM,
