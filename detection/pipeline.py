@@ -343,6 +343,14 @@ class Detector:
         return [Centreline(p.points_px + off, None, p.length_px, None, p.confidence)
                 for p in paths], mask
 
+    def _off_board_or(self, fail: Failure, img: U8Image, cache: _Cache) -> Failure:
+        """Return CABLE_OFF_BOARD for a NO_CABLE with a cable seen around the board, else
+        ``fail``."""
+        if fail.reason is FailureReason.NO_CABLE and self._off_board(img, cache):
+            return Failure(FailureReason.CABLE_OFF_BOARD,
+                           "a cable is in view but not on or near the board")
+        return fail
+
     def _off_board(self, img: U8Image, cache: _Cache) -> bool:
         """Return whether a cable can be seen on the table around the board."""
         m = cache.masks
@@ -395,10 +403,7 @@ class Detector:
         traced = self._cable(img, cache, mask)
         times["cable"] = _ms(t)
         if isinstance(traced, Failure):
-            if traced.reason is FailureReason.NO_CABLE and self._off_board(img, cache):
-                return Failure(FailureReason.CABLE_OFF_BOARD,
-                               "a cable is in view but not on or near the board")
-            return traced
+            return self._off_board_or(traced, img, cache)
         paths, cable_mask = traced
         if not paths:
             return Failure(FailureReason.NO_CABLE, "the cable mask traced to no path")
@@ -407,10 +412,7 @@ class Detector:
         times["path"] = _ms(t)
         times["total"] = _ms(t_all)
         if isinstance(res, Failure):
-            if res.reason is FailureReason.NO_CABLE and self._off_board(img, cache):
-                return Failure(FailureReason.CABLE_OFF_BOARD,
-                               "a cable is in view but not on or near the board")
-            return res
+            return self._off_board_or(res, img, cache)
         return FrameDetection(layout=cache.layout, cable=res, times_ms=times)
 
     def _pick(self, img: U8Image, paths: list[Centreline], mask: npt.NDArray[np.bool_],

@@ -164,13 +164,13 @@ def thread_move(graph: RegionGraph, plan: Plan, current: Encoding) -> Move | Non
     goal = plan.goal[::-1] if plan.reversed else plan.goal
     have = {graph.tunnel(v).component_id for v in plan.current if graph.is_tunnel(v)}
     path = current.path_mm
+    length = float(arc_lengths(path)[-1])
     for j in range(len(goal) - 1):
         a, b = goal[j], goal[j + 1]
         if not (graph.is_tunnel(a) and graph.tunnel(a).twin == b) \
                 or graph.tunnel(a).component_id in have:
             continue
         pa, pb = np.asarray(graph.tunnel(a).xy), np.asarray(graph.tunnel(b).xy)
-        length = float(arc_lengths(path)[-1])
         if j < len(goal) - 2 - j:  # the start end: in by b's mouth, out by a's
             pick, into, out = _point(path, END_GRASP_MM), pb, pa
         else:  # the last end: in by a's mouth, out by b's
