@@ -54,7 +54,8 @@ class Move:
             action without holds), ``"end"`` (a free end dragged through the edits at that
             end), ``"stretch"`` (a wrong stretch between two fixed points moved as one),
             ``"match"`` (a cable point put on the goal path's point at the same arc fraction),
-            ``"thread"`` (a free end led through a tunnel, :func:`thread_move`).
+            ``"thread"`` (a free end led through a tunnel, :func:`thread_move`), ``"lay"``
+            (a free end led along the whole goal path, :func:`lay_moves`).
         edit: the plan edit's kind (``"replace"``, ``"remove"``, ``"insert"``) or ``"multi"``.
         via_mm: (x, y) mm points the carry passes through on its way to the place point.
     """
@@ -183,6 +184,45 @@ def thread_move(graph: RegionGraph, plan: Plan, current: Encoding) -> Move | Non
     return None
 
 
+#: A lay move's carry passes the goal path's points this far apart (mm).
+LAY_STEP_MM = 15.0
+#: The other end is held during a lay when it lies this close (mm) to its goal end.
+LAY_HOLD_MM = 20.0
+#: Cable (mm) left slack between a held end and the lay's leading end.
+LAY_SLACK_MM = 10.0
+
+
+def lay_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[Move]:
+    """Return moves that lead a free end along the whole goal path, one per end.
+
+    The end that belongs at the goal's far end is taken to the goal's near end and carried
+    along the goal path to the far end, passing its points every ``LAY_STEP_MM``: the cable
+    trails after it and wraps around the components on the sides the goal passes them (the
+    way a cable is routed by hand through a board's clips). The other end is held when it
+    already lies within ``LAY_HOLD_MM`` of its goal end, so that it stays there.
+    """
+    gpath, _ = _goal_path(plan, goal)
+    cpath = current.path_mm
+    c_len, g_len = float(arc_lengths(cpath)[-1]), float(arc_lengths(gpath)[-1])
+    out = []
+    for c_end, c_other, g in ((c_len - END_GRASP_MM, END_GRASP_MM, gpath),
+                              (END_GRASP_MM, c_len - END_GRASP_MM, gpath[::-1].copy())):
+        other = _point(cpath, c_other)
+        gap = math.dist(other, _point(g, 0.0))
+        held = gap <= LAY_HOLD_MM
+        # Stop short by the held end's offset and some slack: a taut cable would pull the
+        # held end away (the hold lets go) or drag the trailing end in.
+        stop = c_len - 2 * END_GRASP_MM - (gap + LAY_SLACK_MM if held else 0.0)
+        stop = min(stop, g_len - END_GRASP_MM)
+        # A held end is already at the goal's near end: the lead joins the path beyond it
+        # rather than doubling back over the cable.
+        first = gap + LAY_STEP_MM if held else 0.0
+        via = tuple(_point(g, s) for s in np.arange(first, stop - LAY_STEP_MM, LAY_STEP_MM))
+        out.append(Move(_point(cpath, c_end), _point(g, stop), (other,) if held else (), "lay",
+                        "multi", via))
+    return out
+
+
 def predicted_cost(graph: RegionGraph, path: FloatArray, move: Move,
                    goal: Encoding) -> float:
     """Return the modified-Levenshtein cost from the predicted cable to ``goal``."""
@@ -303,13 +343,14 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     """Return the alternatives to the plan's next action.
 
     Plan actions 2 to ``PLAN_CANDIDATES`` (with reachable holds), :func:`thread_move`, the
-    end drags and stretch moves of :func:`multi_moves`, and :func:`correspondence_moves`
-    without holds.
+    end drags and stretch moves of :func:`multi_moves`, :func:`lay_moves`, and
+    :func:`correspondence_moves` without holds.
     """
     cands = paper_moves(plan, current)[1:PLAN_CANDIDATES]
     thread = thread_move(graph, plan, current)
     cands += [thread] if thread is not None else []
     cands += multi_moves(graph, plan, current, goal)
+    cands += lay_moves(plan, current, goal)
     cands += [m for m in correspondence_moves(plan, current, goal) if not m.holds_mm]
     return cands
 

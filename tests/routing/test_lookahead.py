@@ -16,6 +16,7 @@ from routing.lookahead import (
     arc_position,
     choose_move,
     correspondence_moves,
+    lay_moves,
     next_paper_move,
     paper_moves,
     reachable_holds,
@@ -23,7 +24,14 @@ from routing.lookahead import (
     thread_move,
 )
 from routing.planner import plan
-from routing.predict import GeometricPredictor, oracle_predictor, predict_path
+from routing.predict import (
+    GeometricPredictor,
+    PhysicsPredictor,
+    arc_lengths,
+    oracle_predictor,
+    predict_path,
+    resample_path,
+)
 
 
 def _graph(*centres_y: float) -> RegionGraph:
@@ -127,7 +135,7 @@ def test_physics_lookahead_move_reaches_the_goal_in_the_simulator() -> None:
     assert choice.candidates > 1
     assert choice.predicted_cost < p.cost
     m = choice.move
-    sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm))
+    sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm), via_mm=list(m.via_mm))
     after = plan(g, encode_path(g, sim.path_mm()), goal)
     assert after.cost == choice.predicted_cost
 
@@ -219,3 +227,36 @@ def test_a_move_in_the_tabu_of_a_state_is_not_chosen_again() -> None:
                  (), first.move.label)
     assert moved.place_key() == first.move.place_key()
     assert moved.key() != first.move.key()
+
+
+def test_a_lay_move_wraps_a_peg_in_one_action_where_one_edit_does_not() -> None:
+    # The goal goes up, over a peg and down again (two edits from the straight cable, one
+    # end already in place); led along that path, the far end draws the cable over the peg.
+    g = _graph(100.0, 160.0)
+    t = np.linspace(math.pi, 0.0, 40)
+    arc = np.stack([100 + 35 * np.cos(t), 100 + 35 * np.sin(t)], axis=1)
+    goal_path = resample_path(np.concatenate([[[65.0, 20.0]], arc, [[135.0, 20.0]]]), 60)
+    length = float(arc_lengths(goal_path)[-1])
+    sim = CableSim(g.board, resample_path(np.array([[65.0, 20.0], [65.0 + length, 20.0]]), 40),
+                   seed=0)
+    cur, goal = encode_path(g, sim.path_mm()), encode_path(g, goal_path)
+    p = plan(g, cur, goal)
+    assert p.cost == 2.0
+    held, free = lay_moves(p, cur, goal)
+    assert held.label == "lay"
+    assert math.dist(held.pick_mm, tuple(cur.path_mm[-1])) < 6.0  # the far end leads
+    assert held.holds_mm
+    assert math.dist(held.holds_mm[0], (65.0, 20.0)) < 6.0  # the near end is held
+    assert not free.holds_mm  # its other end is far from the goal's end: not held
+    assert min(math.dist(v, (100.0, 135.0)) for v in held.via_mm) < 8.0  # over the peg
+    paper = next_paper_move(p, cur)
+    assert paper is not None
+    one_edit = CableSim(g.board, sim.path_mm(), seed=0)
+    one_edit.pick_place(paper.pick_mm, paper.place_mm, fixed_mm=list(paper.holds_mm))
+    assert plan(g, encode_path(g, one_edit.path_mm()), goal).cost >= 1.0
+    choice = choose_move(g, p, cur, goal, predict=PhysicsPredictor(g.board))
+    assert choice is not None
+    assert choice.move == held  # the mis-set model sees it too
+    sim.pick_place(held.pick_mm, held.place_mm, fixed_mm=list(held.holds_mm),
+                   via_mm=list(held.via_mm))
+    assert plan(g, encode_path(g, sim.path_mm()), goal).cost == 0.0
