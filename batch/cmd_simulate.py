@@ -70,7 +70,8 @@ def register(sub: Any) -> None:
     p.add_argument("--goals", default="both", choices=("random", "curated", "both"))
     p.add_argument("--perception", default="state", choices=[k.value for k in Perception])
     p.add_argument("--planner", default="paper", metavar="NAME[,NAME]",
-                   help="paper, lookahead (predicts with a cable model whose "
+                   help="paper, lay (leads a free end along the goal path, then the "
+                        "paper's moves; no model), lookahead (predicts with a cable model whose "
                         "parameters differ from the world's), lookahead-oracle (predicts "
                         "with the world's own physics: an upper bound), lookahead-geo "
                         "(geometric rope model); comma-separated: run on the same "
@@ -115,8 +116,8 @@ def summarize(results: list[Result], planners: list[PlannerKind]) -> dict[str, A
             "routing_ms_max": float(ms.max()) if len(ms) else None,
         }
     p = out["planners"]
-    for name in ("lookahead", "lookahead-oracle", "lookahead-geo"):
-        if "paper" in p and name in p and p["paper"]["mean_actions"]:
+    for name in p:
+        if name != "paper" and "paper" in p and p["paper"]["mean_actions"]:
             key = f"{name.replace('-', '_')}_over_paper_mean_actions"
             out[key] = p[name]["mean_actions"] / p["paper"]["mean_actions"]
     return out
@@ -178,10 +179,10 @@ def _print_summary(summary: dict[str, Any], planners: list[PlannerKind]) -> None
         vals = [summary["planners"][pk.value][k] for pk in planners]
         print(f"{k:<16}" + "".join(
             f"{v:>12.3f}" if isinstance(v, float) else f"{v!s:>12}" for v in vals))
-    for name in ("lookahead", "lookahead_oracle", "lookahead_geo"):
-        key = f"{name}_over_paper_mean_actions"
+    for pk in planners:
+        key = f"{pk.value.replace('-', '_')}_over_paper_mean_actions"
         if key in summary:
-            print(f"{name}/paper mean actions: {summary[key]:.3f}")
+            print(f"{pk.value}/paper mean actions: {summary[key]:.3f}")
 
 
 # --- plots -----------------------------------------------------------------------------------

@@ -199,12 +199,13 @@ def lay_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[Move]:
     along the goal path to the far end, passing its points every ``LAY_STEP_MM``: the cable
     trails after it and wraps around the components on the sides the goal passes them (the
     way a cable is routed by hand through a board's clips). The other end is held when it
-    already lies within ``LAY_HOLD_MM`` of its goal end, so that it stays there.
+    already lies within ``LAY_HOLD_MM`` of its goal end, so that it stays there. The move
+    whose trailing end lies nearer its goal end comes first.
     """
     gpath, _ = _goal_path(plan, goal)
     cpath = current.path_mm
     c_len, g_len = float(arc_lengths(cpath)[-1]), float(arc_lengths(gpath)[-1])
-    out = []
+    out: list[tuple[float, Move]] = []
     for c_end, c_other, g in ((c_len - END_GRASP_MM, END_GRASP_MM, gpath),
                               (END_GRASP_MM, c_len - END_GRASP_MM, gpath[::-1].copy())):
         other = _point(cpath, c_other)
@@ -218,9 +219,9 @@ def lay_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[Move]:
         # rather than doubling back over the cable.
         first = gap + LAY_STEP_MM if held else 0.0
         via = tuple(_point(g, s) for s in np.arange(first, stop - LAY_STEP_MM, LAY_STEP_MM))
-        out.append(Move(_point(cpath, c_end), _point(g, stop), (other,) if held else (), "lay",
-                        "multi", via))
-    return out
+        out.append((gap, Move(_point(cpath, c_end), _point(g, stop), (other,) if held else (),
+                              "lay", "multi", via)))
+    return [m for _, m in sorted(out, key=lambda gm: gm[0])]
 
 
 def predicted_cost(graph: RegionGraph, path: FloatArray, move: Move,

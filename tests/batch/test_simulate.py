@@ -107,8 +107,8 @@ def test_one_known_action_reaches_the_goal() -> None:
     assert move is not None
 
 
-
-@pytest.mark.parametrize("other", [PlannerKind.LOOKAHEAD_GEO, PlannerKind.LOOKAHEAD_ORACLE])
+@pytest.mark.parametrize("other", [PlannerKind.LOOKAHEAD_GEO, PlannerKind.LOOKAHEAD_ORACLE,
+                                   PlannerKind.LAY])
 def test_other_lookaheads_run_on_the_same_experiments(tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str],
                                                       other: PlannerKind) -> None:
@@ -126,4 +126,4 @@ def test_other_lookaheads_run_on_the_same_experiments(tmp_path: Path,
     key = name.replace("-", "_")
     assert summary[f"{key}_over_paper_mean_actions"] == pytest.approx(
         summary["planners"][name]["mean_actions"] / summary["planners"]["paper"]["mean_actions"])
-    assert f"{key}/paper" in capsys.readouterr().out
+    assert f"{name}/paper" in capsys.readouterr().out
