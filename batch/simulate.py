@@ -29,7 +29,7 @@ from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
-from routing.lookahead import Move, choose_move, lay_moves, next_paper_move
+from routing.lookahead import Move, choose_move, lay_step, next_paper_move
 from routing.planner import plan
 from routing.predict import GeometricPredictor, PhysicsPredictor, Predictor, oracle_predictor
 
@@ -50,7 +50,7 @@ class PlannerKind(StrEnum):
     """Which action to execute each iteration."""
 
     PAPER = "paper"  # the plan's first action, as the paper
-    LAY = "lay"  # lead a free end along the goal path, then the paper's moves; no model
+    LAY = "lay"  # an end put in place, the other led along the goal path; no model
     LOOKAHEAD = "lookahead"  # cheapest predicted result, by a mis-set cable model
     LOOKAHEAD_ORACLE = "lookahead-oracle"  # the same, predicted by the world's own physics
     LOOKAHEAD_GEO = "lookahead-geo"  # cheapest predicted result, by the geometric rope model
@@ -253,12 +253,10 @@ def _choose(planner: PlannerKind, graph: RegionGraph, result: Plan, current: Enc
     if planner is PlannerKind.PAPER:
         return next_paper_move(result, current, failed), None, 1
     if planner is PlannerKind.LAY:
-        # the lay whose trailing end is nearer its goal end, unless it was seen to fail
-        # from this sequence; then the paper's move
-        lays = [m for m in lay_moves(result, current, goal) if m.place_key() not in tabu]
-        if lays:
-            return lays[0], None, 1
-        return next_paper_move(result, current, failed), None, 1
+        # the lay routine, unless its moves were seen to fail from this sequence; then the
+        # paper's move
+        move = lay_step(result, current, goal, tabu)
+        return (move or next_paper_move(result, current, failed)), None, 1
     choice = choose_move(graph, result, current, goal, failed, predict=predictor, tabu=tabu)
     if choice is None:
         return None, None, 0

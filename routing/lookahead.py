@@ -55,7 +55,8 @@ class Move:
             end), ``"stretch"`` (a wrong stretch between two fixed points moved as one),
             ``"match"`` (a cable point put on the goal path's point at the same arc fraction),
             ``"thread"`` (a free end led through a tunnel, :func:`thread_move`), ``"lay"``
-            (a free end led along the whole goal path, :func:`lay_moves`).
+            (a free end led along the whole goal path, :func:`lay_moves`), ``"lay-start"``
+            (an end put at its goal end before a lay, :func:`lay_step`).
         edit: the plan edit's kind (``"replace"``, ``"remove"``, ``"insert"``) or ``"multi"``.
         via_mm: (x, y) mm points the carry passes through on its way to the place point.
     """
@@ -202,10 +203,30 @@ def lay_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[Move]:
     already lies within ``LAY_HOLD_MM`` of its goal end, so that it stays there. The move
     whose trailing end lies nearer its goal end comes first.
     """
+    return [m for m, _ in _lays(plan, current, goal)]
+
+
+def lay_step(plan: Plan, current: Encoding, goal: Encoding,
+             tabu: Collection[tuple[str, int, int]] = ()) -> Move | None:
+    """Return the lay routine's next move, or None when every one is in ``tabu``.
+
+    As a cable is routed by hand: first the trailing end is put at its goal end (label
+    ``"lay-start"``), then held there while the other end is led along the goal path (a
+    held :func:`lay_moves` move). Ends in the order of :func:`lay_moves`.
+    """
+    for lay, start in _lays(plan, current, goal):
+        move = lay if lay.holds_mm else start
+        if move.place_key() not in tabu:
+            return move
+    return None
+
+
+def _lays(plan: Plan, current: Encoding, goal: Encoding) -> list[tuple[Move, Move]]:
+    """Return (lay, move putting its trailing end at its goal end) per end, nearer first."""
     gpath, _ = _goal_path(plan, goal)
     cpath = current.path_mm
     c_len, g_len = float(arc_lengths(cpath)[-1]), float(arc_lengths(gpath)[-1])
-    out: list[tuple[float, Move]] = []
+    out: list[tuple[float, Move, Move]] = []
     for c_end, c_other, g in ((c_len - END_GRASP_MM, END_GRASP_MM, gpath),
                               (END_GRASP_MM, c_len - END_GRASP_MM, gpath[::-1].copy())):
         other = _point(cpath, c_other)
@@ -218,10 +239,12 @@ def lay_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[Move]:
         # A held end is already at the goal's near end: the lead joins the path beyond it
         # rather than doubling back over the cable.
         first = gap + LAY_STEP_MM if held else 0.0
-        via = tuple(_point(g, s) for s in np.arange(first, stop - LAY_STEP_MM, LAY_STEP_MM))
-        out.append((gap, Move(_point(cpath, c_end), _point(g, stop), (other,) if held else (),
-                              "lay", "multi", via)))
-    return [m for _, m in sorted(out, key=lambda gm: gm[0])]
+        via = _points(g, np.arange(first, stop - LAY_STEP_MM, LAY_STEP_MM))
+        lay = Move(_point(cpath, c_end), _point(g, stop), (other,) if held else (), "lay",
+                   "multi", via)
+        out.append((gap, lay, Move(other, _point(g, 0.0), (), "lay-start")))
+    out.sort(key=lambda t: t[0])
+    return [(lay, start) for _, lay, start in out]
 
 
 def predicted_cost(graph: RegionGraph, path: FloatArray, move: Move,
@@ -244,9 +267,15 @@ def _goal_path(plan: Plan, goal: Encoding) -> tuple[FloatArray, FloatArray]:
 
 
 def _point(path: FloatArray, s: float) -> XY:
+    return _points(path, np.array([s]))[0]
+
+
+def _points(path: FloatArray, s: FloatArray) -> tuple[XY, ...]:
+    """Return the points at arc lengths ``s`` (mm, clipped to the path) along ``path``."""
     cum = arc_lengths(path)
-    s = min(max(s, 0.0), float(cum[-1]))
-    return (float(np.interp(s, cum, path[:, 0])), float(np.interp(s, cum, path[:, 1])))
+    s = np.clip(s, 0.0, float(cum[-1]))
+    return tuple(zip(np.interp(s, cum, path[:, 0]).tolist(),
+                     np.interp(s, cum, path[:, 1]).tolist(), strict=True))
 
 
 def multi_moves(graph: RegionGraph, plan: Plan, current: Encoding,

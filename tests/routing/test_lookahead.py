@@ -17,6 +17,7 @@ from routing.lookahead import (
     choose_move,
     correspondence_moves,
     lay_moves,
+    lay_step,
     next_paper_move,
     paper_moves,
     reachable_holds,
@@ -229,14 +230,19 @@ def test_a_move_in_the_tabu_of_a_state_is_not_chosen_again() -> None:
     assert moved.key() != first.move.key()
 
 
-def test_a_lay_move_wraps_a_peg_in_one_action_where_one_edit_does_not() -> None:
-    # The goal goes up, over a peg and down again (two edits from the straight cable, one
-    # end already in place); led along that path, the far end draws the cable over the peg.
+def _over_the_peg() -> tuple[RegionGraph, np.ndarray, float]:
+    """Return a board with a peg and a goal path that goes up, over it and down again."""
     g = _graph(100.0, 160.0)
     t = np.linspace(math.pi, 0.0, 40)
     arc = np.stack([100 + 35 * np.cos(t), 100 + 35 * np.sin(t)], axis=1)
     goal_path = resample_path(np.concatenate([[[65.0, 20.0]], arc, [[135.0, 20.0]]]), 60)
-    length = float(arc_lengths(goal_path)[-1])
+    return g, goal_path, float(arc_lengths(goal_path)[-1])
+
+
+def test_a_lay_move_wraps_a_peg_in_one_action_where_one_edit_does_not() -> None:
+    # Two edits from the straight cable, one end already in place: led along the goal
+    # path, the far end draws the cable over the peg.
+    g, goal_path, length = _over_the_peg()
     sim = CableSim(g.board, resample_path(np.array([[65.0, 20.0], [65.0 + length, 20.0]]), 40),
                    seed=0)
     cur, goal = encode_path(g, sim.path_mm()), encode_path(g, goal_path)
@@ -260,3 +266,30 @@ def test_a_lay_move_wraps_a_peg_in_one_action_where_one_edit_does_not() -> None:
     sim.pick_place(held.pick_mm, held.place_mm, fixed_mm=list(held.holds_mm),
                    via_mm=list(held.via_mm))
     assert plan(g, encode_path(g, sim.path_mm()), goal).cost == 0.0
+
+
+def test_the_lay_routine_puts_an_end_in_place_then_lays() -> None:
+    g, goal_path, length = _over_the_peg()
+    sim = CableSim(g.board, resample_path(np.array([[110.0, 40.0], [110.0 + length, 40.0]]),
+                                          40), seed=0)
+    goal = encode_path(g, goal_path)
+    labels = []
+    for _ in range(3):
+        cur = encode_path(g, sim.path_mm())
+        p = plan(g, cur, goal)
+        if p.done:
+            break
+        m = lay_step(p, cur, goal)
+        assert m is not None
+        labels.append(m.label)
+        sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm),
+                       via_mm=list(m.via_mm))
+    assert labels == ["lay-start", "lay"]  # the nearer end to (65, 20), then the lay
+    assert plan(g, encode_path(g, sim.path_mm()), goal).done
+    cur = encode_path(g, _line(40.0, 110.0, 110.0 + length))
+    p = plan(g, cur, goal)
+    tabu: set[tuple[str, int, int]] = set()
+    while (m := lay_step(p, cur, goal, tabu)) is not None:  # every move seen to fail
+        assert m.place_key() not in tabu
+        tabu.add(m.place_key())
+    assert len(tabu) == 2  # one per end: then the caller takes the paper's moves
