@@ -192,6 +192,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
     prev: tuple[int, ...] | None = None
     prev_cost = math.inf
     last: Move | None = None
+    laying = True  # the lay planner lays once (after putting an end in place)
     while True:
         current = observer.observe(sim)
         if isinstance(current, str):
@@ -207,8 +208,9 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
         result = plan(graph, current, goal)
         if last is not None and prev is not None and result.cost >= prev_cost:
             tabu.setdefault(prev, set()).add(last.place_key())
+        laying = laying and (last is None or last.label != "lay")
         move, predicted, n_cand = _choose(exp.planner, graph, result, current, goal, failed,
-                                          predictor, tabu.get(current.sequence, set()))
+                                          predictor, tabu.get(current.sequence, set()), laying)
         routing_ms.append((time.perf_counter_ns() - t) / 1e6)
         if move is None:
             success = True
@@ -246,16 +248,17 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
 
 def _choose(planner: PlannerKind, graph: RegionGraph, result: Plan, current: Encoding,
             goal: Encoding, failed: set[tuple[int, ...]], predictor: Predictor,
-            tabu: set[tuple[str, int, int]]) -> tuple[Move | None, float | None, int]:
+            tabu: set[tuple[str, int, int]],
+            laying: bool) -> tuple[Move | None, float | None, int]:
     """Return (move, predicted remaining cost, candidates scored) for the planner."""
     if result.done:
         return None, None, 0
     if planner is PlannerKind.PAPER:
         return next_paper_move(result, current, failed), None, 1
     if planner is PlannerKind.LAY:
-        # the lay routine, unless its moves were seen to fail from this sequence; then the
-        # paper's move
-        move = lay_step(result, current, goal, tabu)
+        # the lay routine once: an end put in place, the other led along the goal path;
+        # then the paper's moves
+        move = lay_step(result, current, goal, tabu) if laying else None
         return (move or next_paper_move(result, current, failed)), None, 1
     choice = choose_move(graph, result, current, goal, failed, predict=predictor, tabu=tabu)
     if choice is None:

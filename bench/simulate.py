@@ -1,4 +1,4 @@
-"""Benchmark: the closed-loop protocol with both planners; prints JSON (not a test).
+"""Benchmark: the closed-loop protocol with the paper, lay and lookahead planners; prints JSON.
 
     python bench/simulate.py [N] [SEED] [WORKERS]    # defaults: 200 0 2 (the paper's protocol)
 """
@@ -23,7 +23,7 @@ def main() -> None:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 200
     seed = int(sys.argv[2]) if len(sys.argv) > 2 else 0
     workers = int(sys.argv[3]) if len(sys.argv) > 3 else 2
-    planners = [PlannerKind.PAPER, PlannerKind.LOOKAHEAD]
+    planners = [PlannerKind.PAPER, PlannerKind.LAY, PlannerKind.LOOKAHEAD]
     exps = [e for pk in planners for e in protocol(n, seed, "both", pk, Perception.STATE)]
     t0 = time.perf_counter()
     results = run_all(exps, workers)
