@@ -21,7 +21,7 @@ import shapely
 from data.board import BoardSpec, shape_outline
 from data.errors import InputError
 from data.types import BoardPose, Centreline, Failure, FailureReason, FrameDetection, Layout
-from detection.assemble import Piece, assemble, open_board
+from detection.assemble import Piece, assemble, end_direction, open_board
 from detection.board import (
     BoardTemplate,
     find_board_quad,
@@ -60,6 +60,13 @@ LEAVE_MM = 10.0
 #: cable cut by the searched edge ends about half a cable width inside it; one that ends
 #: near the edge, or runs along it, ends further in).
 LEAVE_EDGE_MM = 3.2
+#: ... or at most this far (mm) when it runs out towards the edge: the cosine between its
+#: direction over its last ``LEAVE_RUN_MM`` and the edge's outward normal is at least
+#: ``LEAVE_COS`` (a wide cable cut by the edge ends up to about half its width further in; a
+#: cable that ends near the edge or runs along it does not head out).
+LEAVE_EDGE_FAR_MM = 4.7
+LEAVE_RUN_MM = 16.0
+LEAVE_COS = 0.5
 #: Width (px) of the band along the inset board edge that tells a cable leaving the board.
 EDGE_BAND_PX = 3
 #: A cable seen only between these distances (mm) outside the board is CABLE_OFF_BOARD.
@@ -439,9 +446,7 @@ class Detector:
                     leaves[k] = bool(d <= LEAVE_MM * scale)
             mm = pose.px_to_mm(p.points_px)
             for k in (0, 1):
-                end_mm = mm[0] if k == 0 else mm[-1]
-                edge_mm = min(end_mm[0], size[0] - end_mm[0], end_mm[1], size[1] - end_mm[1])
-                leaves[k] = leaves[k] and float(edge_mm) <= LEAVE_EDGE_MM
+                leaves[k] = leaves[k] and _heads_out(mm, k == 0, size)
             pieces.append(Piece(mm, p.confidence, leaves))
         pieces += [Piece(stub, 0.5) for stub in tunnel_stubs(
             img, cache.masks.exclude, cache.masks.roi, layout, self._color,
@@ -464,6 +469,22 @@ class Detector:
         length_px = float(np.hypot(*np.diff(px, axis=0).T).sum()) if len(px) > 1 else 0.0
         return Centreline(points_px=px, points_mm=mm, length_px=length_px,
                           length_mm=best.length, confidence=best.confidence)
+
+
+def _heads_out(mm: FloatArray, at_start: bool, size: tuple[float, float]) -> bool:
+    """Return whether a path (N, 2) mm whose cable mask reaches the board edge near one end
+    leaves the board there: that end is within ``LEAVE_EDGE_MM`` of the edge, or within
+    ``LEAVE_EDGE_FAR_MM`` and heading out across it."""
+    end = mm[0] if at_start else mm[-1]
+    gaps = np.array([end[0], size[0] - end[0], end[1], size[1] - end[1]])
+    k = int(np.argmin(gaps))
+    if float(gaps[k]) <= LEAVE_EDGE_MM:
+        return True
+    if float(gaps[k]) > LEAVE_EDGE_FAR_MM:
+        return False
+    normal = np.zeros(2)
+    normal[k // 2] = -1.0 if k % 2 == 0 else 1.0
+    return float(end_direction(mm, at_start, LEAVE_RUN_MM) @ normal) >= LEAVE_COS
 
 
 def _split_at_bridges(path: Centreline, mask: npt.NDArray[np.bool_], off: tuple[int, int]

@@ -12,7 +12,13 @@ from data.board import BoardSpec, board_from_dict, load_board
 from data.errors import InputError
 from data.synth import Scene, render_scene
 from data.types import Centreline, Failure, FrameDetection
-from detection.pipeline import Detector, _split_at_bridges
+from detection.pipeline import (
+    LEAVE_EDGE_FAR_MM,
+    LEAVE_EDGE_MM,
+    Detector,
+    _heads_out,
+    _split_at_bridges,
+)
 from detection.stubs import tunnel_stubs
 from routing.encode import encode_path
 from routing.graph import build_graph
@@ -122,6 +128,26 @@ def test_ends_leave_the_board_as_the_cable_does(board: BoardSpec, scenes: list[S
             assert _off_board(end) == _off_board(near), (end, near)
             seen.add(_off_board(near))
     assert seen == {True, False}  # both kinds of end were checked
+
+
+def test_an_end_a_little_further_in_leaves_only_when_heading_out() -> None:
+    # A wide cable cut by the searched edge ends up to half its width further in than a thin
+    # one: between LEAVE_EDGE_MM and LEAVE_EDGE_FAR_MM of the edge its end leaves when it
+    # runs out towards the edge, not when it runs along it (a cable ending beside the edge).
+    size = (380.0, 380.0)
+    gap = 0.5 * (LEAVE_EDGE_MM + LEAVE_EDGE_FAR_MM)
+    end = np.array([380.0 - gap, 200.0])  # by the right edge, whose outward normal is +x
+    back = np.linspace(40.0, 0.0, 41)[:, None]  # mm before the end
+    heading = np.array([1.0, -0.3]) / np.hypot(1.0, 0.3)
+    out = end - back * heading
+    along = end - back * np.array([0.0, 1.0])
+    assert _heads_out(out, False, size)
+    assert _heads_out(out[::-1], True, size)
+    assert not _heads_out(along, False, size)
+    near = along + np.array([gap - 0.5 * LEAVE_EDGE_MM, 0.0])  # closer in: leaves either way
+    assert _heads_out(near, False, size)
+    far = out - np.array([LEAVE_EDGE_FAR_MM, 0.0])  # too far in, even heading out
+    assert not _heads_out(far, False, size)
 
 
 def test_pieces_of_one_crossing_cable_are_one_path(board: BoardSpec) -> None:
