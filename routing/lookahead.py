@@ -397,8 +397,6 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     by order (the paper's move first). When no candidate is predicted to lower the cost, the
     paper's move. Moves already seen to change nothing are skipped, and so are the moves
     whose ``place_key`` is in ``tabu``; a move predicted to reach the goal is taken at once.
-    The lay routine's two moves (an end put in place, then the held lay) are predicted
-    together and the first is taken when the cost after both, plus one action, is lower.
 
     Args:
         predict: the model of a move's result; default :func:`predict_path` (geometric,
@@ -436,29 +434,6 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
             best, best_score = Choice(m, float(raw), 0), score
         if raw == 0:
             break
-    if best.predicted_cost > 0:
-        two = _two_step_lay(graph, plan, current, goal, model, tabu)
-        if two is not None and two.predicted_cost + 1 < best.predicted_cost:
-            best, n = two, n + 2
     if best.predicted_cost >= plan.cost:  # nothing is predicted to help: the paper's move
         best = Choice(fallback, plan.cost, 0)
     return Choice(best.move, best.predicted_cost, n)
-
-
-def _two_step_lay(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
-                  model: Predictor, tabu: Collection[tuple[str, int, int]]) -> Choice | None:
-    """Return the lay routine's first move (an end put in place) with the predicted cost
-    after it and the held lay that follows; None when an end is already in place.
-
-    A greedy one-move choice never takes this move: it seldom lowers the cost itself.
-    """
-    lay, start = _lays(plan, current, goal)[0]
-    if lay.holds_mm or start.place_key() in tabu:
-        return None
-    mid = encode_path(graph, model(current.path_mm, start))
-    then = _lays(plan, mid, goal)[0][0]
-    if not then.holds_mm:
-        return None
-    enc = encode_path(graph, model(mid.path_mm, then))
-    raw, _, _ = align(enc.sequence, goal.sequence, tunnel_min=graph.n_regions)
-    return Choice(start, float(raw), 0)
