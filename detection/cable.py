@@ -8,7 +8,7 @@ the background and the components are not).
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import StrEnum
 from functools import cache
 from itertools import product
@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from data.errors import InputError
 from data.types import Centreline, Failure, FailureReason
-from detection.trace import trace_mask
+from detection.trace import PHOTO_MASKS, trace_mask
 
 BoolArray = npt.NDArray[np.bool_]
 UInt8Array = npt.NDArray[np.uint8]
@@ -482,7 +482,8 @@ def segment_cable(
             mask[win] = _grow(mask[win], loose)
     if max_cables is not None and count_paths:
         # A gap (the cable under a component) is likelier than a second cable: bridge wide.
-        paths = trace_mask(mask, max_gap_px=max(40.0, 0.15 * min(hgt, wid)))
+        paths = trace_mask(mask, params=replace(PHOTO_MASKS,
+                                                max_gap_px=max(40.0, 0.15 * min(hgt, wid))))
         if paths:
             long_ones = [p for p in paths if p.length_px >= 0.25 * paths[0].length_px]
             if len(long_ones) > max_cables:
@@ -507,4 +508,4 @@ def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
     mask = segment_cable(image_bgr, color, max_cables=None)
     if isinstance(mask, Failure):
         return []
-    return trace_mask(mask)
+    return trace_mask(mask, params=PHOTO_MASKS)

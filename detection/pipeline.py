@@ -10,7 +10,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import cv2
@@ -41,7 +41,7 @@ from detection.layout import (
     layout_from_shapes,
 )
 from detection.stubs import tunnel_stubs
-from detection.trace import trace_mask
+from detection.trace import PHOTO_MASKS, trace_mask
 
 FloatArray = npt.NDArray[np.float64]
 U8Image = npt.NDArray[np.uint8]
@@ -345,7 +345,8 @@ class Detector:
         if isinstance(mask, Failure):
             return mask
         min_len = MIN_PIECE_FRACTION * min(img.shape[0], img.shape[1])
-        paths = trace_mask(mask, max_gap_px=cache.max_gap_px, min_length_px=min_len)
+        paths = trace_mask(mask, params=replace(PHOTO_MASKS, max_gap_px=cache.max_gap_px,
+                                                min_length_px=min_len))
         off = np.array([x0, y0], np.float64)
         return [Centreline(p.points_px + off, None, p.length_px, None, p.confidence)
                 for p in paths], mask

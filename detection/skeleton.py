@@ -129,7 +129,7 @@ def oriented(e: Edge, side: int) -> FloatArray:
 
 
 def clean_mask(mask: BoolArray, *, min_area_px: int) -> tuple[BoolArray, npt.NDArray[np.float32]]:
-    """Fill small holes, smooth ragged edges and drop specks, per connected component.
+    """Fill small holes and drop specks, per connected component.
 
     Args:
         mask: (H, W) bool, True on the cable.
@@ -142,19 +142,25 @@ def clean_mask(mask: BoolArray, *, min_area_px: int) -> tuple[BoolArray, npt.NDA
     return clean, dt
 
 
-def clean_and_skeletonise(mask: BoolArray, *, min_area_px: int) -> tuple[
+def clean_and_skeletonise(mask: BoolArray, *, min_area_px: int, hole_factor: float = 0.5,
+                          smooth_factor: float = 0.0) -> tuple[
         BoolArray, npt.NDArray[np.float32], BoolArray]:
     """Clean a mask as ``clean_mask`` does and skeletonise it, in one pass over its components.
+
+    ``hole_factor``: holes up to this many cable widths squared are filled;
+    ``smooth_factor``: the edge is blurred and thresholded with sigma this many half widths
+    (0: not smoothed; below 0.8 px it is not either).
 
     Returns:
         The cleaned (H, W) bool mask, its (H, W) float32 distance transform (px) and its
         (H, W) bool one-pixel-wide skeleton.
     """
-    return _clean(mask, min_area_px=min_area_px, skeleton=True)
+    return _clean(mask, min_area_px=min_area_px, skeleton=True, hole_factor=hole_factor,
+                  smooth_factor=smooth_factor)
 
 
-def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool) -> tuple[
-        BoolArray, npt.NDArray[np.float32], BoolArray]:
+def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool, hole_factor: float = 0.5,
+           smooth_factor: float = 0.0) -> tuple[BoolArray, npt.NDArray[np.float32], BoolArray]:
     given = np.ascontiguousarray(mask)
     m: npt.NDArray[np.uint8] = given.view(np.uint8) if given.dtype == np.bool_ else \
         given.astype(np.uint8, copy=False)
@@ -184,15 +190,17 @@ def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool) -> tuple[
         comp = labels[r0:r1, c0:c1] == k
         dt = _distance(comp.astype(np.uint8))
         halfwidth = float(np.percentile(dt[comp], 95))
-        # Holes well below a cable's area are segmentation drop-outs, not loops of cable:
-        # fill the 4-connected background pieces this small (skimage's remove_small_holes).
-        max_hole = max(4, int(1.5 * (2 * halfwidth) ** 2))
+        # Holes well below a cable's area are segmentation drop-outs: fill the 4-connected
+        # background pieces up to hole_factor widths squared (skimage's
+        # remove_small_holes). The gap between two cables that cross twice or run close is
+        # larger: filled, it joins them into one band whose skeleton runs between them.
+        max_hole = max(4, int(hole_factor * (2 * halfwidth) ** 2))
         _, holes, hole_stats, _ = cv2.connectedComponentsWithStats(
             np.logical_not(comp).view(np.uint8), connectivity=4)
         small = hole_stats[:, cv2.CC_STAT_AREA] <= max_hole
         small[0] = False  # the component itself
         comp |= small[holes]
-        sigma = 0.35 * halfwidth
+        sigma = smooth_factor * halfwidth
         if sigma >= 0.8:  # smooth ragged boundaries of thick cables; thin ones stay as drawn
             blurred = cv2.GaussianBlur(comp.astype(np.float32), (0, 0), sigma)
             # Where the cable is thin (a tapered part), the blur would erase it: keep it.

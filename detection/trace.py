@@ -53,6 +53,13 @@ class TraceParams:
         border_pad_px: the mask is extended this far beyond the image border (edge pixels
             repeated) so that a cable leaving the image is traced to the border, not to a fork
             half a width inside it.
+        hole_factor: holes up to this many widths squared are filled (drop-outs); the gap
+            between two cables that cross twice or run close is larger and stays.
+        smooth_factor: ragged edges are blurred and thresholded with sigma this many half
+            widths; 0 (masks) keeps the gaps between close cables open, the board pipeline
+            uses 0.35 on its colour-threshold masks of photos (``PHOTO_MASKS``).
+        tip_inset_px: a path extended to a cable's tip stops this many pixels inside the
+            mask's edge (the last pixel of an unsmoothed mask is its ragged boundary).
     """
 
     max_gap_px: float = 40.0
@@ -65,6 +72,15 @@ class TraceParams:
     min_length_px: float = 10.0
     step_px: float = 1.0
     border_pad_px: int = 40
+    hole_factor: float = 0.5
+    smooth_factor: float = 0.0
+    tip_inset_px: int = 1
+
+
+#: The cleaning for colour-threshold masks of photos (the board pipeline, ``trace_image``):
+#: their edges are ragged and a blur-threshold helps more than the gaps it closes cost
+#: (on the board benchmark: 79.0 % of sequences right with it, 75.0 % without).
+PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0)
 
 
 @dataclass
@@ -106,10 +122,14 @@ def trace_mask(
                               spur_factor=spur_factor, merge_factor=merge_factor,
                               min_length_px=min_length_px)
     h, w = m.shape
+    if m.all():  # no background, so no cable edge in sight: nothing thin and long
+        return []
     pad = max(0, p.border_pad_px)
     padded = cv2.copyMakeBorder((m != 0).astype(np.uint8), pad, pad, pad, pad,
                                 cv2.BORDER_REPLICATE)
-    clean, dt, skel = clean_and_skeletonise(padded > 0, min_area_px=p.min_area_px)
+    clean, dt, skel = clean_and_skeletonise(padded > 0, min_area_px=p.min_area_px,
+                                            hole_factor=p.hole_factor,
+                                            smooth_factor=p.smooth_factor)
     g = build_graph(skel, dt)
     simplify(g, spur_factor=p.spur_factor, merge_factor=p.merge_factor, merge=False)
     pieces = _assemble(g, p)
@@ -117,12 +137,13 @@ def trace_mask(
     out = []
     for pc in pieces:
         if not pc.closed:
-            pc.rc = _extend_to_tips(pc.rc, clean, g)
+            pc.rc = _extend_to_tips(pc.rc, clean, g, p.tip_inset_px)
         for run in _inside_runs(pc, pad, h, w):
             if pad > 0:
                 run.rc = _border_ends(run.rc, clean, g, pad, h, w)
             cl = _centreline(run, g, p, pad)
-            if cl is not None and cl.length_px >= p.min_length_px:
+            # A path no longer than its width is a blob, not a cable.
+            if cl is not None and cl.length_px >= max(p.min_length_px, _width(run, g)):
                 out.append(cl)
     out.sort(key=lambda c: -c.length_px)
     return out
@@ -402,12 +423,14 @@ def _bridge(pieces: list[_Piece], g: SkeletonGraph, p: TraceParams) -> list[_Pie
 # --- ends ------------------------------------------------------------------------------------
 
 
-def _extend_to_tips(rc: FloatArray, clean: npt.NDArray[np.bool_], g: SkeletonGraph) -> FloatArray:
+def _extend_to_tips(rc: FloatArray, clean: npt.NDArray[np.bool_], g: SkeletonGraph,
+                    inset: int) -> FloatArray:
     """Extend both ends of an open (K, 2) rc path straight on to the edge of the mask.
 
     A skeleton stops about half a width short of a cable's tip (the centre of a round cap,
     less for a square cut); the path goes on along its end direction while it is on the mask,
-    at most 1.5 half widths plus 2 px.
+    at most 1.5 half widths plus 2 px, and stops ``inset`` pixels short of its edge (the last
+    pixel on an unsmoothed mask is its boundary, a ragged edge's bump or a round cap's rim).
     """
     if len(rc) < 3:
         return rc
@@ -429,7 +452,7 @@ def _extend_to_tips(rc: FloatArray, clean: npt.NDArray[np.bool_], g: SkeletonGra
         ok = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
         ok[ok] = clean[r[ok], c[ok]]
         n = int(np.argmin(ok)) if not ok.all() else len(ok)
-        ext = cand[:n]
+        ext = cand[: max(0, n - inset)]
         if at_start:
             parts.insert(0, ext[::-1])
         else:
@@ -516,6 +539,11 @@ def _resample(rc: FloatArray, step: float) -> FloatArray:
     n = max(2, int(np.ceil(s[-1] / step)) + 1)
     t = np.linspace(0.0, float(s[-1]), n)
     return np.stack([np.interp(t, s, rc[:, 0]), np.interp(t, s, rc[:, 1])], axis=1)
+
+
+def _width(pc: _Piece, g: SkeletonGraph) -> float:
+    """Return the median width along a path, px (twice the distance transform)."""
+    return 2.0 * float(np.median(g.halfwidth_along(pc.rc))) if len(pc.rc) else 0.0
 
 
 def _centreline(pc: _Piece, g: SkeletonGraph, p: TraceParams, pad: int) -> Centreline | None:

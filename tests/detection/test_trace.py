@@ -453,6 +453,41 @@ def test_three_cables_in_a_triangle_of_crossings(width: int) -> None:
     assert_one_each(paths, curves, width / 2)
 
 
+def crossing_twice(width: float, radius_w: float, angle_deg: float) -> list[FloatArray]:
+    """A straight cable and an arc of ``radius_w`` widths that crosses it twice at the angle.
+
+    The arc rises 1.5 widths above the straight cable for 60 degrees on a radius of 3 widths:
+    between the two crossings, about five widths apart, a gap of half a width separates them.
+    """
+    a = line(40, 240, 600, 240)
+    th, r = np.deg2rad(angle_deg), radius_w * width
+    phi = -np.pi / 2 + np.linspace(-2.5 * th, 2.5 * th, 2000)
+    b = np.stack([320 + r * np.cos(phi), 240 + r * np.cos(th) + r * np.sin(phi)], axis=1)
+    return [a, b]
+
+
+@pytest.mark.parametrize("width", [14, 20])
+def test_two_cables_crossing_twice_close_together(width: int) -> None:
+    # The narrow gap between the two crossings is background, not a drop-out in one cable:
+    # filled, it made one blob of both crossings and the arc came back cut or swapped.
+    curves = crossing_twice(width, 3.0, 60.0)
+    m = render(curves, width)
+    _, labels = cv2.connectedComponents((m == 0).astype(np.uint8), connectivity=4)
+    gap = int(labels[round(240 - 0.75 * width), 320])
+    assert 0.5 * width**2 < np.sum(labels == gap) < 1.5 * width**2  # the gap is still there
+    paths = trace_mask(m)
+    assert_one_each(paths, curves, width / 2)
+
+
+def test_small_drop_out_hole_is_filled() -> None:
+    # A hole well inside one cable is a segmentation drop-out: the cable stays one path.
+    c = line(40, 240, 600, 240)
+    m = render([c], 20)
+    cv2.circle(m, (320, 240), 6, 0, -1)  # 113 px, under half a width squared (200)
+    (path,) = trace_mask(m)
+    assert covers(path, c, 3.0)
+
+
 @pytest.mark.parametrize("width", [10, 18])
 def test_two_cables_merging_to_the_border_are_both_traced(width: int) -> None:
     # Two cables come together at a shallow angle and run side by side off the image.
@@ -507,10 +542,13 @@ def test_pairing_cost_follows_an_arm_that_keeps_bending() -> None:
 
 def test_a_mask_with_no_background_traces_without_blowing_up() -> None:
     # A component filling its whole window has no background pixel: the distance transform
-    # must not come back as ~1e20 (the blur sized from it used to take tens of GB).
-    full = np.ones((60, 80), np.bool_)
-    paths = trace_mask(full)
-    assert all(p.length_px <= 80 * 1.5 for p in paths)
+    # must not come back as ~1e20 (sizes taken from it once took tens of GB).
+    # Nor is a mask that is all foreground a cable: nothing in it is thin and long.
+    for shape in [(60, 80), (480, 640)]:
+        assert trace_mask(np.ones(shape, np.bool_)) == []
+    blob = np.ones((60, 80), np.uint8)
+    blob[0, 0] = blob[30, 5] = 0  # a few background pixels change nothing
+    assert trace_mask(blob) == []
     band = np.zeros((60, 80), np.bool_)
     band[:, 30:50] = True  # touches the top and bottom edges only: unchanged behaviour
     (path,) = trace_mask(band)
