@@ -70,8 +70,9 @@ def register(sub: Any) -> None:
     p.add_argument("--goals", default="both", choices=("random", "curated", "both"))
     p.add_argument("--perception", default="state", choices=[k.value for k in Perception])
     p.add_argument("--planner", default="paper", metavar="NAME[,NAME]",
-                   help="paper, lay (leads a free end along the goal path, then the "
-                        "paper's moves; no model), lookahead (predicts with a cable model whose "
+                   help="paper, lay (puts an end in place, leads the other along the goal "
+                        "path once, then the paper's moves; no model), lookahead (lay and "
+                        "other candidates, predicted with a cable model whose "
                         "parameters differ from the world's), lookahead-oracle (predicts "
                         "with the world's own physics: an upper bound), lookahead-geo "
                         "(geometric rope model); comma-separated: run on the same "

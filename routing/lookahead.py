@@ -7,13 +7,14 @@ only when the cable between it and the pick is long enough to reach the place po
 offers multi-edit candidates (drag a free cable end to the goal's end; move a whole wrong
 stretch between two fixed points at once; put the cable's point at 1/4, 1/2, 3/4 of its
 length onto the goal path's point at the same fraction; lead a free end through a tunnel the
-goal passes and the cable misses), predicts each candidate's resulting
-cable with a model (``routing.predict``: a mis-set cable simulation; the world's
-own physics; a rope model of the board geometry; or follow-the-leader on the polyline),
-encodes the prediction and executes the candidate whose
+goal passes and the cable misses; lead a free end along the whole goal path, a *lay*),
+predicts each candidate's resulting cable with a model (``routing.predict``: a mis-set cable
+simulation; the world's own physics; a rope model of the board geometry; or
+follow-the-leader on the polyline), encodes the prediction and executes the candidate whose
 predicted remaining modified-Levenshtein cost is lowest, skipping the moves that the caller
 saw fail from the same state (``tabu``). Pure with respect to its inputs: it never touches
-the caller's simulation. The predictors are in :mod:`routing.predict`.
+the caller's simulation. The predictors are in :mod:`routing.predict`. :func:`lay_step` is
+the lay routine without a model (an end put in place, then a lay).
 """
 
 from __future__ import annotations
@@ -267,6 +268,7 @@ def _goal_path(plan: Plan, goal: Encoding) -> tuple[FloatArray, FloatArray]:
 
 
 def _point(path: FloatArray, s: float) -> XY:
+    """Return the point at arc length ``s`` (mm, clipped to the path) along ``path``."""
     return _points(path, np.array([s]))[0]
 
 
