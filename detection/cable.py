@@ -20,6 +20,7 @@ import numpy.typing as npt
 
 from data.errors import InputError
 from data.types import Centreline, Failure, FailureReason
+from detection.shadows import component_shadows
 from detection.trace import PHOTO_MASKS, trace_mask
 
 BoolArray = npt.NDArray[np.bool_]
@@ -433,10 +434,16 @@ def segment_cable(
     drop = np.zeros((hgt, wid), np.bool_) if exclude is None else np.asarray(exclude, np.bool_)
     if contrast:
         diff, thr = _board_contrast(img, drop, 0.13, 4)
-        raw = (np.abs(diff) > thr) & ~drop
-        parts = _clean(raw, min_area)
+        dark = diff < -thr
         # the lit side of a light cable on a light board may stand out only faintly
         lit = (diff > thr // 2) & ~drop
+        # A component's cast shadow merged with the cable would widen it or lead the trace
+        # round the component: its dark pixels go before labelling, but for those beside a
+        # lit side (a cable lying in the shadow).
+        near_lit = cv2.dilate(lit.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX) > 0
+        cut = component_shadows(dark, drop) & ~near_lit
+        raw = ((diff > thr) | (dark & ~cut)) & ~drop
+        parts = _clean(raw, min_area)
         _drop_shadows(parts, lit, drop)
         m, score = _cable_like(parts, min_len, min_aspect, max_width, extra_aspect)
         if score <= 0:

@@ -10,7 +10,14 @@ from scipy.spatial import cKDTree
 
 from data.errors import InputError
 from data.types import Failure, FailureReason
-from detection.cable import CableColor, parse_color, segment_cable, trace_image
+from detection.cable import (
+    CableColor,
+    _board_contrast,
+    parse_color,
+    segment_cable,
+    trace_image,
+)
+from detection.shadows import component_shadows
 from detection.trace import trace_mask
 
 FloatArray = npt.NDArray[np.float64]
@@ -237,3 +244,40 @@ def test_contrast_cable_centre_is_between_its_sides() -> None:
     assert paths
     offset = cKDTree(c).query(paths[0].points_px)[0]
     assert float(np.median(offset)) < 3.0  # 6 px with the dark side and shadow alone
+
+
+def test_component_shadows_are_cut_off_the_cable() -> None:
+    # Components (left out) cast soft shadows downwards, all the same way (one light); a
+    # white cable runs through a clip whose shadow band joins the cable's two ends beside
+    # it: the band must go (the trace would run round the clip through it), the cable stay.
+    img = white_board()
+    exclude = np.zeros(img.shape[:2], np.bool_)
+    shadow = np.zeros(img.shape[:2], np.float64)
+    pegs = [(x, y) for x in (80, 560) for y in (80, 220, 400)] + [(320, 420)]
+    for x, y in pegs:
+        cv2.circle(img, (x, y), 14, (60, 60, 64), -1)
+        cv2.circle(exclude.view(np.uint8), (x, y), 18, 1, -1)
+        cv2.rectangle(shadow, (x - 14, y), (x + 14, y + 30), 1.0, -1)
+        cv2.circle(shadow, (x, y + 30), 14, 1.0, -1)
+    img[300:320, 200:400] = (60, 60, 64)  # the clip, the cable runs through it
+    exclude[296:324, 196:404] = True
+    shadow[300:334, 200:400] = 1.0
+    soft = cv2.GaussianBlur(shadow, (0, 0), 1.5)
+    img[:] = np.clip(img * (1.0 - 0.4 * soft)[..., None], 0, 255).astype(np.uint8)
+    left = np.stack([np.linspace(60, 200, 200), np.full(200, 310.0)], axis=1)
+    right = np.stack([np.linspace(400, 520, 200), 310 - 60 * np.linspace(0, 1, 200) ** 2],
+                     axis=1)
+    truth = draw_shaded(img, left, (240, 240, 238)) | draw_shaded(img, right, (240, 240, 238))
+    dark, _ = _board_contrast(img, exclude, 0.13, 4)
+    cast = component_shadows(dark < -20, exclude)
+    band = np.zeros(img.shape[:2], np.bool_)
+    band[326:334, 220:380] = True  # the clip's shadow beyond the grown clip, off the cable
+    assert cast[band].mean() > 0.8
+    for x, y in pegs:
+        assert cast[y + 20:y + 30, x - 8:x + 8].mean() > 0.5  # a peg's shadow, past its rim
+        assert not cast[y - 30:y - 19, x - 14:x + 14].any()  # nothing towards the light
+    mask = segment_cable(img, "white", contrast=True, exclude=exclude, max_cables=None,
+                         min_length_px=20, extra_aspect=2.5)
+    assert not isinstance(mask, Failure), mask
+    assert (mask & truth).sum() / truth.sum() > 0.7
+    assert (mask & band).sum() < 0.05 * band.sum()
