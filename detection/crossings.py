@@ -9,9 +9,10 @@ inside a region is thrown away; every edge that leaves it is an *arm*, anchored 
 the region, with its direction (and curvature) fitted outside the region. Two 3-way junctions
 a few widths apart are the halves of one X only when their other arms splay away from each
 other; otherwise the edge between them is a cable between two crossings, each paired on its
-own. All arms of a region are paired at once, by the least total bending energy (the squared
-turns from each arm's heading onto the chord between the anchors and off it into the other
-arm, the chord expected turned by a bending arm's curvature) plus a width term; an arm may stay
+own. All arms of a region are paired at once, by the least total bending energy (that of the
+cubic joining two arms, from the turns off each arm's heading onto the chord between the
+anchors and off it into the other arm, the chord expected turned by a bending arm's
+curvature; an arc costs less than an S) plus a width term; an arm may stay
 unpaired (a cable ends in the blob, or a T). An edge much wider than the arms around it,
 between two odd regions or from a Y to an end, carries two cables side by side: two lanes.
 The two ends of one edge (a loop of cable through its own crossing) are never paired with each
@@ -150,11 +151,13 @@ def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
               k0: float = 0.0, k1: float = 0.0) -> float:
     """Return the bending (rad^2) of going from a0 heading h0 to a1, arriving heading h1.
 
-    The sum of the squared turns onto the chord and off it approximates the bending energy
-    of the smooth curve that joins the two. With the signed curvatures ``k0`` and ``k1``
-    (1/px, in the direction of travel) of the cable before a0 and after a1, a cable that
-    keeps bending expects the chord turned by half its turn along it (an arc's chord), up to
-    ``MAX_CURVE_TURN`` at either end.
+    With ``a`` the signed turn from h0 onto the chord and ``b`` from the chord into h1, the
+    cubic that joins the two bends by ``a^2 - a b + b^2`` (times 4 / chord length): an arc
+    (both turns one way) costs a third of an S with the same turns, so a cable curving
+    through a crowded region is not swapped for an S through a neighbour's arm. With the
+    signed curvatures ``k0`` and ``k1`` (1/px, in the direction of travel) of the cable
+    before a0 and after a1, a cable that keeps bending expects the chord turned by half its
+    turn along it (an arc's chord), up to ``MAX_CURVE_TURN`` at either end.
     """
     chord = a1 - a0
     length = float(np.hypot(*chord))
@@ -162,7 +165,9 @@ def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
         return angle(h0, h1) ** 2
     t0 = float(np.clip(0.5 * k0 * length, -MAX_CURVE_TURN, MAX_CURVE_TURN))
     t1 = float(np.clip(0.5 * k1 * length, -MAX_CURVE_TURN, MAX_CURVE_TURN))
-    return angle(rotate(h0, t0), chord) ** 2 + angle(chord, rotate(h1, -t1)) ** 2
+    a = signed_angle(rotate(h0, t0), chord)
+    b = signed_angle(chord, rotate(h1, -t1))
+    return a * a - a * b + b * b
 
 
 def width_cost(hw_a: float, hw_b: float) -> float:
@@ -329,14 +334,9 @@ def _curvature(pts: FloatArray, hw: float) -> float:
     return signed_angle(fit_direction(a), fit_direction(b)) / mid
 
 
-def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom],
-          double: set[int]) -> tuple[list[tuple[Lane, Lane]], float]:
-    """Pair arms by least total bending plus width cost; return the pairs and a confidence."""
+def _pair_costs(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int]) -> FloatArray:
+    """Return the (k, k) cost (rad^2) of joining each two of ``k`` arms: bending plus width."""
     k = len(arms)
-    forbid = set()
-    if k > 2:
-        forbid = {frozenset((i, j)) for i, j in itertools.combinations(range(k), 2)
-                  if arms[i][0] == arms[j][0]}
     gs = [geoms[a[:2]] for a in arms]
     # An edge two cables share is about twice as wide as either.
     hws = [gm.halfwidth / (2.0 if a[0] in double else 1.0) for a, gm in zip(arms, gs, strict=True)]
@@ -346,6 +346,18 @@ def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom],
         c = turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir, -gi.curvature,
                       gj.curvature)
         cost[i, j] = cost[j, i] = c + width_cost(hws[i], hws[j])
+    return cost
+
+
+def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom],
+          double: set[int]) -> tuple[list[tuple[Lane, Lane]], float]:
+    """Pair arms by least total bending plus width cost; return the pairs and a confidence."""
+    k = len(arms)
+    forbid = set()
+    if k > 2:
+        forbid = {frozenset((i, j)) for i, j in itertools.combinations(range(k), 2)
+                  if arms[i][0] == arms[j][0]}
+    cost = _pair_costs(arms, geoms, double)
     if k > MAX_EXACT_ARMS:
         return _greedy(arms, cost, forbid), 0.5
     options = matchings(k, forbid)

@@ -6,6 +6,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 import pytest
+from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
@@ -553,3 +554,33 @@ def test_a_mask_with_no_background_traces_without_blowing_up() -> None:
     band[:, 30:50] = True  # touches the top and bottom edges only: unchanged behaviour
     (path,) = trace_mask(band)
     assert path.length_px == pytest.approx(60, abs=3)
+
+
+def test_pairing_cost_prefers_an_arc_to_an_s() -> None:
+    # The same two turns (0.4 rad onto the chord and off it) cost a third as much when both go
+    # one way (the cable keeps curving) as when they go opposite ways (an S).
+    a0, h0, a1 = np.zeros(2), np.array([np.cos(0.4), np.sin(0.4)]), np.array([10.0, 0.0])
+    arc = turn_cost(a0, h0, a1, np.array([np.cos(0.4), -np.sin(0.4)]))
+    s_bend = turn_cost(a0, h0, a1, h0)
+    assert arc == pytest.approx(0.16, abs=1e-6)
+    assert s_bend == pytest.approx(3 * arc)
+
+
+@pytest.mark.parametrize("width", [17, 21])
+def test_curving_cables_through_a_crowded_crossing_keep_their_arcs(width: int) -> None:
+    # Three curving cables (from the trace benchmark, seed 1): the second and third cross each
+    # other twice, shallowly, with the first crossing both close by. Costed on squared turns,
+    # each crossing swapped them for an S through a neighbour's arm.
+    ctrl = [[[1, 383], [76, 361], [123, 298], [139, 219], [162, 143], [222, 94], [300, 99],
+             [370, 138], [443, 171], [522, 171], [546, 164]],
+            [[638, 180], [558, 186], [479, 178], [402, 156], [329, 125], [255, 94], [177, 75],
+             [97, 75], [47, 89]],
+            [[85, 0], [97, 79], [128, 152], [199, 183], [276, 164], [351, 137], [429, 148],
+             [482, 206], [510, 281], [519, 304]]]
+    curves = []
+    for pts in ctrl:
+        t = np.linspace(0, len(pts) - 1, 40 * len(pts))
+        curves.append(CubicSpline(np.arange(len(pts)), np.array(pts, np.float64), axis=0)(t))
+    paths = trace_mask(render(curves, width))
+    for c in curves[1:]:
+        assert sum(covers(p, c, width / 2) for p in paths) == 1
