@@ -8,8 +8,9 @@ orientations) that maximises the length it covers minus the cost of its gaps. A 
 length across open board, a tenth of that under a component or off the board, almost nothing
 through a tunnel (one end at each entrance) or through the outside (both ends leave the
 board), plus a bend term; a gap that bends back or runs far across open board is not a joint
-at all. An end that leaves the board is continued to ``OUTSIDE_MM`` beyond the edge, so the
-encoding sees the cable go outside.
+at all; one too long or too bent may still run from an end at one tunnel mouth through the
+tunnel, the rest of it judged from the other mouth on. An end that leaves the board is
+continued to ``OUTSIDE_MM`` beyond the edge, so the encoding sees the cable go outside.
 """
 
 from __future__ import annotations
@@ -189,7 +190,9 @@ def _links(pieces: list[Piece], size: tuple[float, float], tunnels: list[tuple[X
            open_area: shapely.Geometry) -> _Links:
     """Return every feasible joint between the ends of ``pieces`` and its cost."""
     ends = np.array([[p.mm[0], p.mm[-1]] for p in pieces], np.float64).reshape(-1, 2, 2)
-    reach = max(MAX_GAP_MM, REJOIN_MM)
+    # a gap through a tunnel adds the tunnel and an end's distance to its mouth
+    longest = max((math.dist(e0, e1) for e0, e1 in tunnels), default=0.0)
+    reach = max(MAX_GAP_MM + longest + TUNNEL_END_MM, REJOIN_MM)
     links: _Links = {(i, e): [] for i in range(len(pieces)) for e in (0, 1)}
     for i in range(len(pieces)):
         for j in range(i + 1, len(pieces)):
@@ -256,7 +259,13 @@ def _angle(u: FloatArray, v: FloatArray) -> float:
 def _joint(a: Piece, ea: int, b: Piece, eb: int, size: tuple[float, float],
            tunnels: list[tuple[XY, XY]], open_area: shapely.Geometry
            ) -> tuple[float, list[FloatArray]] | None:
-    """Return (cost mm, via points) of joining a's end ``ea`` to b's end ``eb``, or None."""
+    """Return (cost mm, via points) of joining a's end ``ea`` to b's end ``eb``, or None.
+
+    A gap too long or too bent to cross straight may still run from an end at one tunnel
+    mouth through that tunnel: the cable is hidden from that mouth to the other, and the gap
+    is judged from the other mouth on, leaving it along the tunnel's axis (a stretch the
+    tracer lost beyond the far mouth).
+    """
     pa, pb = _end(a, ea), _end(b, eb)
     gap = float(np.hypot(*(pa - pb)))
     for ent0, ent1 in tunnels:
@@ -272,16 +281,55 @@ def _joint(a: Piece, ea: int, b: Piece, eb: int, size: tuple[float, float],
         return None
     if a.leaves[ea] or b.leaves[eb]:
         return None  # an end that leaves the board does not join one on it
-    if gap > MAX_GAP_MM:
-        return None
     da_out = end_direction(a.mm, ea == 0)
     db_in = -end_direction(b.mm, eb == 0)
-    if gap < SHORT_GAP_MM:
+    c = _gap_cost(pa, da_out, pb, db_in, open_area)
+    if c is not None:
+        return c, []
+    best: tuple[float, list[FloatArray]] | None = None
+    bend_max = math.radians(MAX_BEND_DEG)
+    for ent0, ent1 in tunnels:
+        for near, far in ((ent0, ent1), (ent1, ent0)):
+            m0, m1 = np.asarray(near, np.float64), np.asarray(far, np.float64)
+            axis = (m1 - m0) / max(1e-9, float(np.hypot(*(m1 - m0))))
+            d = math.dist(pa, near)
+            if d <= TUNNEL_END_MM and _angle(da_out, axis) <= bend_max:
+                # a runs in at ``near``, out at ``far`` along the axis, on to b
+                c = _gap_cost(m1, axis, pb, db_in, open_area, strict_out=True)
+                if c is not None and (best is None or 0.1 * d + c < best[0]):
+                    best = (0.1 * d + c, [m0, m1])
+            d = math.dist(pb, near)
+            if d <= TUNNEL_END_MM and _angle(-axis, db_in) <= bend_max:
+                # a runs on to ``far``, through, out at ``near`` into b
+                c = _gap_cost(pa, da_out, m1, -axis, open_area, strict_in=True)
+                if c is not None and (best is None or 0.1 * d + c < best[0]):
+                    best = (0.1 * d + c, [m1, m0])
+    return best
+
+
+def _gap_cost(pa: FloatArray, da_out: FloatArray, pb: FloatArray, db_in: FloatArray,
+              open_area: shapely.Geometry, *, strict_out: bool = False,
+              strict_in: bool = False) -> float | None:
+    """Return the cost (mm) of a straight gap from ``pa`` (left along ``da_out``) to ``pb``
+    (entered along ``db_in``), or None where it is no joint.
+
+    ``strict_out`` / ``strict_in``: that end is a tunnel mouth, whose axis is the cable's
+    direction there: its bend is held to ``MAX_BEND_DEG`` however long the gap (a loop the
+    tracer lost bends the gap's ends, not a mouth's).
+    """
+    gap = float(np.hypot(*(pa - pb)))
+    if gap > MAX_GAP_MM:
+        return None
+    loose = max(math.radians(MAX_BEND_DEG), gap / BEND_RADIUS_MM)
+    strict = math.radians(MAX_BEND_DEG)
+    if gap < SHORT_GAP_MM:  # (``loose`` is ``strict`` here)
         bends = [_angle(da_out, db_in)]
+        limits = [loose]
     else:
         u = (pb - pa) / gap
         bends = [_angle(da_out, u), _angle(u, db_in)]
-    if max(bends) > max(math.radians(MAX_BEND_DEG), gap / BEND_RADIUS_MM):
+        limits = [strict if strict_out else loose, strict if strict_in else loose]
+    if any(b > lim for b, lim in zip(bends, limits, strict=True)):
         return None
     seen = 0.0
     if gap > 1e-9:
@@ -289,4 +337,4 @@ def _joint(a: Piece, ea: int, b: Piece, eb: int, size: tuple[float, float],
     if seen > JOIN_MM:
         return None
     bend = BEND_MM * sum(1.0 - math.cos(t) for t in bends)
-    return seen + COVERED_COST * (gap - seen) + bend, []
+    return seen + COVERED_COST * (gap - seen) + bend

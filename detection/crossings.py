@@ -148,7 +148,7 @@ def signed_angle(a: FloatArray, b: FloatArray) -> float:
 
 
 def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
-              k0: float = 0.0, k1: float = 0.0) -> float:
+              k0: float = 0.0, k1: float = 0.0, *, cubic: bool = True) -> float:
     """Return the bending (rad^2) of going from a0 heading h0 to a1, arriving heading h1.
 
     With ``a`` the signed turn from h0 onto the chord and ``b`` from the chord into h1, the
@@ -157,7 +157,8 @@ def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
     through a crowded region is not swapped for an S through a neighbour's arm. With the
     signed curvatures ``k0`` and ``k1`` (1/px, in the direction of travel) of the cable
     before a0 and after a1, a cable that keeps bending expects the chord turned by half its
-    turn along it (an arc's chord), up to ``MAX_CURVE_TURN`` at either end.
+    turn along it (an arc's chord), up to ``MAX_CURVE_TURN`` at either end. ``cubic=False``:
+    the sum of the squared turns, ``a^2 + b^2`` (an arc and an S cost the same).
     """
     chord = a1 - a0
     length = float(np.hypot(*chord))
@@ -167,7 +168,7 @@ def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
     t1 = float(np.clip(0.5 * k1 * length, -MAX_CURVE_TURN, MAX_CURVE_TURN))
     a = signed_angle(rotate(h0, t0), chord)
     b = signed_angle(chord, rotate(h1, -t1))
-    return a * a - a * b + b * b
+    return a * a - a * b + b * b if cubic else a * a + b * b
 
 
 def width_cost(hw_a: float, hw_b: float) -> float:
@@ -334,7 +335,8 @@ def _curvature(pts: FloatArray, hw: float) -> float:
     return signed_angle(fit_direction(a), fit_direction(b)) / mid
 
 
-def _pair_costs(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int]) -> FloatArray:
+def _pair_costs(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
+                cubic: bool = True) -> FloatArray:
     """Return the (k, k) cost (rad^2) of joining each two of ``k`` arms: bending plus width."""
     k = len(arms)
     gs = [geoms[a[:2]] for a in arms]
@@ -344,20 +346,20 @@ def _pair_costs(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int]) -
     for i, j in itertools.combinations(range(k), 2):
         gi, gj = gs[i], gs[j]
         c = turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir, -gi.curvature,
-                      gj.curvature)
+                      gj.curvature, cubic=cubic)
         cost[i, j] = cost[j, i] = c + width_cost(hws[i], hws[j])
     return cost
 
 
-def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom],
-          double: set[int]) -> tuple[list[tuple[Lane, Lane]], float]:
+def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
+          cubic: bool = True) -> tuple[list[tuple[Lane, Lane]], float]:
     """Pair arms by least total bending plus width cost; return the pairs and a confidence."""
     k = len(arms)
     forbid = set()
     if k > 2:
         forbid = {frozenset((i, j)) for i, j in itertools.combinations(range(k), 2)
                   if arms[i][0] == arms[j][0]}
-    cost = _pair_costs(arms, geoms, double)
+    cost = _pair_costs(arms, geoms, double, cubic)
     if k > MAX_EXACT_ARMS:
         return _greedy(arms, cost, forbid), 0.5
     options = matchings(k, forbid)
@@ -572,8 +574,10 @@ def _resolve_lenses(g: SkeletonGraph, regions: list[list[int]], rad: dict[int, f
 
 
 def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_factor: float,
-            default_hw: float) -> Resolution:
+            default_hw: float, cubic: bool = True) -> Resolution:
     """Find the crossing regions of ``g``, cut them out and pair their arms.
+
+    ``cubic``: pairings cost the joining cubic's bending (:func:`turn_cost`).
 
     The edges inside regions (and end branches wholly inside one) are removed from ``g``.
     """
@@ -609,7 +613,7 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
             res.sided -= {a[0] for a in arms}
         if len(kept) < 2:
             continue
-        pairs, conf = _pair(kept, res.geoms, double)
+        pairs, conf = _pair(kept, res.geoms, double, cubic)
         for a, b in _assign_lanes(pairs, res.geoms, double):
             res.link[a], res.link[b] = b, a
             res.conf[a] = res.conf[b] = conf

@@ -87,6 +87,8 @@ _CONTRAST_COLORS = frozenset({"white", "grey", "gray"})
 #: ... their pieces kept by width alone need this least length / width (a component's cast
 #: shadow is as wide as a cable with its shadow, but stubbier).
 CONTRAST_EXTRA_ASPECT = 2.5
+#: Colours also looked for by their contrast to the board when their colour class finds no cable.
+_DARK_COLORS = frozenset({"black"})
 #: A traced path is cut where it runs this far (px) off the cable mask between two stretches
 #: on it (a gap the tracer bridged).
 BRIDGE_PX = 6.0
@@ -165,6 +167,8 @@ class Detector:
         self._ambiguous: Failure | None = None
         #: where a cable would be seen on the board (``assemble.open_board``), per layout
         self._open: tuple[Layout, shapely.Geometry] | None = None
+        #: the last board mask was found by contrast (the stubs are looked for the same way)
+        self._by_contrast = color in _CONTRAST_COLORS
 
     @property
     def detections(self) -> tuple[BoardPose, tuple[DetectedShape, ...]] | None:
@@ -312,13 +316,16 @@ class Detector:
 
         Args:
             color: the colour to look for; default the one in use for this board.
-            on_board: the window is the board (white and grey are told by contrast to it);
-                False for the table around it (by colour class, strict shape filters).
+            on_board: the window is the board (white and grey are told by contrast to it,
+                black too when its colour class finds no cable); False for the table around
+                it (by colour class, strict shape filters).
         """
         x0, y0, x1, y1 = roi
         crop = img[y0:y1, x0:x1]  # a view: OpenCV takes strided rows, no copy needed
         col = self._color if color is None else color
         min_piece = MIN_PIECE_FRACTION * min(img.shape[0], img.shape[1])
+        if on_board:
+            self._by_contrast = col in _CONTRAST_COLORS
         if col in _CONTRAST_COLORS and on_board:
             # Long pieces by the segmenter's own aspect; shorter ones of the same width
             # (between components, a curled end) when not stubby.
@@ -329,8 +336,17 @@ class Detector:
             return segment_cable(crop, col, exclude=exclude, max_cables=None)
         # The components and tunnels cut the cable in pieces: keep short ones, the tracer
         # joins them.
-        return segment_cable(crop, col, exclude=exclude, max_cables=None,
+        mask = segment_cable(crop, col, exclude=exclude, max_cables=None,
                              min_length_px=min_piece, min_aspect=MIN_PIECE_ASPECT)
+        if on_board and col in _DARK_COLORS and isinstance(mask, Failure) and \
+                mask.reason is FailureReason.NO_CABLE:
+            # A thin dark cable, blurred, can be lighter than its colour class allows; on the
+            # light board it still stands out by contrast.
+            self._by_contrast = True
+            return segment_cable(crop, col, exclude=exclude, max_cables=None,
+                                 min_length_px=min_piece, contrast=True,
+                                 extra_aspect=CONTRAST_EXTRA_ASPECT)
+        return mask
 
     def _cable(self, img: U8Image, cache: _Cache, mask: npt.NDArray[np.bool_] | Failure | None
                ) -> tuple[list[Centreline], npt.NDArray[np.bool_]] | Failure:
@@ -451,7 +467,7 @@ class Detector:
             pieces.append(Piece(mm, p.confidence, leaves))
         pieces += [Piece(stub, 0.5) for stub in tunnel_stubs(
             img, cache.masks.exclude, cache.masks.roi, layout, self._color,
-            self._color in _CONTRAST_COLORS, [p.mm for p in pieces])]
+            self._by_contrast, [p.mm for p in pieces])]
         tunnels = [c.tunnel.entrances for c in layout.board.components if c.tunnel is not None]
         if self._open is None or self._open[0] is not layout:
             self._open = (layout, open_board(size, [c.outline() for c in layout.board.components]))

@@ -60,6 +60,8 @@ class TraceParams:
             uses 0.35 on its colour-threshold masks of photos (``PHOTO_MASKS``).
         tip_inset_px: a path extended to a cable's tip stops this many pixels inside the
             mask's edge (the last pixel of an unsmoothed mask is its ragged boundary).
+        cubic_pairing: arms are paired by the joining cubic's bending (an arc costs less
+            than an S, ``crossings.turn_cost``); False: by the sum of squared turns.
     """
 
     max_gap_px: float = 40.0
@@ -75,12 +77,16 @@ class TraceParams:
     hole_factor: float = 0.5
     smooth_factor: float = 0.0
     tip_inset_px: int = 1
+    cubic_pairing: bool = True
 
 
-#: The cleaning for colour-threshold masks of photos (the board pipeline, ``trace_image``):
+#: The tracing of colour-threshold masks of photos (the board pipeline, ``trace_image``):
 #: their edges are ragged and a blur-threshold helps more than the gaps it closes cost
-#: (on the board benchmark: 79.0 % of sequences right with it, 75.0 % without).
-PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0)
+#: (on the board benchmark: 79.0 % of sequences right with it, 75.0 % without). Pairing by
+#: squared turns: the cubic's bending gained one board scene of 200 but lost a loop through
+#: its own crossing (tests/detection/test_pipeline.py), so photos keep what they had.
+PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
+                          cubic_pairing=False)
 
 
 @dataclass
@@ -178,7 +184,7 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
     hws = [edge_halfwidth(g, e) for e in g.edges.values()]
     default_hw = float(np.median(hws)) if hws else 1.0
     res = resolve(g, trim_factor=p.trim_factor, fit_factor=p.fit_factor,
-                  merge_factor=p.merge_factor, default_hw=default_hw)
+                  merge_factor=p.merge_factor, default_hw=default_hw, cubic=p.cubic_pairing)
     geoms, link, conf_at = res.geoms, res.link, res.conf
 
     def kept(lane: Lane) -> FloatArray:

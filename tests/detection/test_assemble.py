@@ -43,3 +43,22 @@ def test_a_tunnel_joint_beats_a_short_covered_gap() -> None:
     paths = assemble([a, b], SIZE, [((165.0, 100.0), (215.0, 100.0))])
     assert len(paths) == 1
     assert paths[0].length > 195.0
+
+
+def test_an_end_at_one_mouth_joins_a_piece_beyond_the_other_one() -> None:
+    # The stretch past the far mouth was lost: the gap (108 mm) is longer than any gap on
+    # the board, but 50 mm of it run inside the tunnel; the 55 mm beyond it are judged alone.
+    tunnel = ((165.0, 100.0), (215.0, 100.0))
+    a = Piece(np.array([[60.0, 100.0], [162.0, 100.0]]), 0.9)
+    b = Piece(np.array([[270.0, 100.0], [350.0, 100.0]]), 0.9)
+    paths = assemble([a, b], SIZE, [tunnel])
+    assert len(paths) == 1
+    xs = paths[0].mm[:, 0]
+    assert {165.0, 215.0} <= set(xs.tolist())  # through both mouths
+    # 70 mm of open board beyond the far mouth is too long a gap, tunnel or not
+    far = Piece(np.array([[285.0, 100.0], [365.0, 100.0]]), 0.9)
+    assert len(assemble([a, far], SIZE, [tunnel])) == 2
+    # nor does a cable leave a mouth turning back by more than MAX_BEND_DEG (107 deg here)
+    back = Piece(np.array([[200.0, 150.0], [370.0, 150.0]]), 0.9)
+    assert len(assemble([a, back], SIZE, [tunnel])) == 2
+

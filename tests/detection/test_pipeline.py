@@ -256,3 +256,16 @@ def test_a_hook_between_a_mouth_and_a_traced_end_is_a_stub(board: BoardSpec) -> 
     # it follows the hook, not the chord
     d = shapely.distance(shapely.LineString([_FAR, *hook]), shapely.points(stub))
     assert float(np.max(d)) < 3.0
+
+
+def test_a_black_cable_its_colour_class_misses_is_found_by_contrast(board: BoardSpec) -> None:
+    # Thin and blurred, this black cable is lighter than the black class allows (no
+    # cable-like region of it); on the light board it stands out by contrast.
+    scene = render_scene(board, np.random.default_rng(0), color="black")
+    res = Detector(board, color="black").detect(scene.image)
+    assert isinstance(res, FrameDetection)
+    graph = build_graph(board)
+    truth = encode_path(graph, scene.path_mm).sequence
+    assert res.cable.points_mm is not None
+    got = encode_path(graph, res.cable.points_mm).sequence
+    assert got in (truth, truth[::-1])
