@@ -19,6 +19,9 @@ FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
 
+#: A hole smaller than this many widths squared is never a loop's eye (a pore of the mask).
+EYE_MIN_AREA = 0.25
+
 #: Node kinds.
 END = 1
 JUNCTION = 3
@@ -143,11 +146,13 @@ def clean_mask(mask: BoolArray, *, min_area_px: int) -> tuple[BoolArray, npt.NDA
 
 
 def clean_and_skeletonise(mask: BoolArray, *, min_area_px: int, hole_factor: float = 0.5,
-                          smooth_factor: float = 0.0) -> tuple[
+                          smooth_factor: float = 0.0, eye_factor: float = 0.0) -> tuple[
         BoolArray, npt.NDArray[np.float32], BoolArray]:
     """Clean a mask as ``clean_mask`` does and skeletonise it, in one pass over its components.
 
-    ``hole_factor``: holes up to this many cable widths squared are filled;
+    ``hole_factor``: holes up to this many cable widths squared are filled, except, with
+    ``eye_factor`` > 0, the eyes of small loops: holes whose centre lies deeper than
+    ``eye_factor`` half widths inside the filled mask (``_eyes``);
     ``smooth_factor``: the edge is blurred and thresholded with sigma this many half widths
     (0: not smoothed; below 0.8 px it is not either).
 
@@ -156,11 +161,12 @@ def clean_and_skeletonise(mask: BoolArray, *, min_area_px: int, hole_factor: flo
         (H, W) bool one-pixel-wide skeleton.
     """
     return _clean(mask, min_area_px=min_area_px, skeleton=True, hole_factor=hole_factor,
-                  smooth_factor=smooth_factor)
+                  smooth_factor=smooth_factor, eye_factor=eye_factor)
 
 
 def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool, hole_factor: float = 0.5,
-           smooth_factor: float = 0.0) -> tuple[BoolArray, npt.NDArray[np.float32], BoolArray]:
+           smooth_factor: float = 0.0, eye_factor: float = 0.0) -> tuple[
+        BoolArray, npt.NDArray[np.float32], BoolArray]:
     given = np.ascontiguousarray(mask)
     m: npt.NDArray[np.uint8] = given.view(np.uint8) if given.dtype == np.bool_ else \
         given.astype(np.uint8, copy=False)
@@ -199,6 +205,10 @@ def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool, hole_factor: fl
             np.logical_not(comp).view(np.uint8), connectivity=4)
         small = hole_stats[:, cv2.CC_STAT_AREA] <= max_hole
         small[0] = False  # the component itself
+        # Specks of background (a ragged blob's pores) are no eye, however deep.
+        cand = small & (hole_stats[:, cv2.CC_STAT_AREA] >= EYE_MIN_AREA * (2 * halfwidth) ** 2)
+        if eye_factor > 0 and cand.any():
+            small &= ~_eyes(comp, holes, small, cand, hole_stats, eye_factor * halfwidth)
         comp |= small[holes]
         sigma = smooth_factor * halfwidth
         if sigma >= 0.8:  # smooth ragged boundaries of thick cables; thin ones stay as drawn
@@ -215,6 +225,32 @@ def _clean(mask: BoolArray, *, min_area_px: int, skeleton: bool, hole_factor: fl
     if skeleton:
         box_skel &= box_out
     return out, dt_full, skel
+
+
+def _eyes(comp: BoolArray, holes: npt.NDArray[np.int32], small: BoolArray, cand: BoolArray,
+          stats: npt.NDArray[np.int32], ring_px: float) -> BoolArray:
+    """Return which holes are the eye of a loop: ringed by cable deeper than ``ring_px``.
+
+    A drop-out lies inside one cable's band: with it filled, no pixel of it is farther from
+    the background than about a half width (a little more in a crossing). The eye of a
+    small loop is ringed by the whole cable: its centre lies a full width beyond its rim.
+    Only the ``cand`` holes are judged (``stats``: their boxes, as OpenCV gives them).
+    """
+    idx = np.flatnonzero(cand)
+    x0, y0 = stats[idx, 0].min(), stats[idx, 1].min()
+    x1 = (stats[idx, 0] + stats[idx, 2]).max()
+    y1 = (stats[idx, 1] + stats[idx, 3]).max()
+    # Deeper than ring_px is judged right when the window reaches that far round the holes.
+    m = int(np.ceil(ring_px)) + 2
+    win = (slice(max(0, y0 - m), y1 + m), slice(max(0, x0 - m), x1 + m))
+    lab = holes[win]
+    filled = comp[win] | small[lab]
+    fdt = _distance(np.ascontiguousarray(filled).view(np.uint8))
+    inside = cand[lab]
+    depth = np.zeros(len(small), np.float64)
+    np.maximum.at(depth, lab[inside], fdt[inside])
+    out: BoolArray = cand & (depth >= ring_px)
+    return out
 
 
 def _distance(m: npt.NDArray[np.uint8]) -> npt.NDArray[np.float32]:

@@ -62,6 +62,9 @@ class TraceParams:
             mask's edge (the last pixel of an unsmoothed mask is its ragged boundary).
         cubic_pairing: arms are paired by the joining cubic's bending (an arc costs less
             than an S, ``crossings.turn_cost``); False: by the sum of squared turns.
+        eye_factor: a hole below ``hole_factor`` is still kept when, filled, its centre lies
+            this many half widths deep (0: all filled): the eye of a small loop is ringed
+            by a whole cable width, a drop-out lies within one cable's band. Photos use 2.
     """
 
     max_gap_px: float = 40.0
@@ -78,15 +81,17 @@ class TraceParams:
     smooth_factor: float = 0.0
     tip_inset_px: int = 1
     cubic_pairing: bool = True
+    eye_factor: float = 0.0
 
 
 #: The tracing of colour-threshold masks of photos (the board pipeline, ``trace_image``):
 #: their edges are ragged and a blur-threshold helps more than the gaps it closes cost
 #: (on the board benchmark: 79.0 % of sequences right with it, 75.0 % without). Pairing by
 #: squared turns: the cubic's bending gained one board scene of 200 but lost a loop through
-#: its own crossing (tests/detection/test_pipeline.py), so photos keep what they had.
+#: its own crossing (tests/detection/test_pipeline.py), so photos keep what they had. The
+#: eyes of small loops stay open (``eye_factor``): filled, the loop was a blob and was lost.
 PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
-                          cubic_pairing=False)
+                          cubic_pairing=False, eye_factor=2.0)
 
 
 @dataclass
@@ -135,7 +140,8 @@ def trace_mask(
                                 cv2.BORDER_REPLICATE)
     clean, dt, skel = clean_and_skeletonise(padded > 0, min_area_px=p.min_area_px,
                                             hole_factor=p.hole_factor,
-                                            smooth_factor=p.smooth_factor)
+                                            smooth_factor=p.smooth_factor,
+                                            eye_factor=p.eye_factor)
     g = build_graph(skel, dt)
     simplify(g, spur_factor=p.spur_factor, merge_factor=p.merge_factor, merge=False)
     pieces = _assemble(g, p)

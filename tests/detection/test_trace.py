@@ -12,7 +12,7 @@ from scipy.spatial import cKDTree
 from data.types import Centreline
 from detection.crossings import turn_cost
 from detection.skeleton import build_graph, clean_mask, skeletonise
-from detection.trace import trace_mask
+from detection.trace import PHOTO_MASKS, trace_mask
 
 FloatArray = npt.NDArray[np.float64]
 T = np.linspace(0.0, 1.0, 2000)
@@ -486,6 +486,28 @@ def test_small_drop_out_hole_is_filled() -> None:
     m = render([c], 20)
     cv2.circle(m, (320, 240), 6, 0, -1)  # 113 px, under half a width squared (200)
     (path,) = trace_mask(m)
+    assert covers(path, c, 3.0)
+
+
+@pytest.mark.parametrize(("width", "radius_w", "exit_deg"), [(8, 1.1, 60.0), (8, 1.2, 90.0),
+                                                          (12, 1.1, 90.0), (12, 1.2, 60.0)])
+def test_photo_mask_keeps_the_eye_of_a_small_loop(width: int, radius_w: float,
+                                                  exit_deg: float) -> None:
+    # The eye of a loop about a width across is below the photo masks' hole limit (1.5
+    # widths squared); filled, the loop was a blob and the path cut across it.
+    c = ring_loop(radius_w * width, exit_deg, 120.0)
+    paths = trace_mask(render([c], width), params=PHOTO_MASKS)
+    assert len(paths) == 1, [p.length_px for p in paths]
+    assert covers(paths[0], c, width / 2)
+    assert abs(paths[0].length_px - length(c)) / length(c) < 0.03
+
+
+def test_photo_mask_still_fills_a_drop_out() -> None:
+    # A drop-out lies within the cable's band: it is no eye, and is filled.
+    c = line(40, 240, 600, 240)
+    m = render([c], 20)
+    cv2.circle(m, (320, 240), 8, 0, -1)  # about 0.5 widths squared, centre a half width deep
+    (path,) = trace_mask(m, params=PHOTO_MASKS)
     assert covers(path, c, 3.0)
 
 
