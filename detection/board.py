@@ -16,6 +16,7 @@ from typing import Any
 import cv2
 import numpy as np
 import numpy.typing as npt
+from scipy.ndimage import grey_closing
 
 from data.board import BoardSpec, Circle, Ellipse, Rect, Shape, shape_outline
 from data.types import BoardPose, Failure, FailureReason
@@ -29,6 +30,10 @@ COARSE_SIDE_PX = 480
 MIN_AREA_FRACTION = 0.02
 #: Half-length (px, full resolution) of the grey profiles taken across each side.
 PROFILE_HALF_PX = 7
+#: Flood fill of the board: neighbouring grey levels (small, blurred frame) that join.
+FLOOD_STEP = 2
+_DISC5 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+_DISC7 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))
 #: Scale (px per mm) of the rectified board the corner order is scored on.
 SCORE_PX_PER_MM = 1.0
 #: The best corner order must correlate at least this well with the spec's components.
@@ -149,24 +154,40 @@ def find_board_quad(image_bgr: U8Image) -> FloatArray | Failure:
         shoelace area in image coordinates, i.e. the order board (0,0), (W,0), (W,H), (0,H)
         takes in an unmirrored view), starting anywhere; or ``Failure(NO_BOARD)``.
     """
+    quads = find_board_quads(image_bgr)
+    return quads if isinstance(quads, Failure) else quads[0]
+
+
+def find_board_quads(image_bgr: U8Image) -> list[FloatArray] | Failure:
+    """Return the board quadrilaterals in view whose four sides are real edges, best first.
+
+    Each as ``find_board_quad`` returns it; a caller that knows the layout picks among them
+    (``orient_quads``), since a bright table or an unevenly lit board can give a better-shaped
+    wrong candidate.
+    """
     white = whiteness(image_bgr)
     h, w = white.shape
     k = min(1.0, COARSE_SIDE_PX / max(h, w))
     small = cv2.resize(white, (round(w * k), round(h * k)), interpolation=cv2.INTER_AREA) \
         if k < 1.0 else white
     small = np.asarray(cv2.GaussianBlur(small, (5, 5), 0), dtype=np.uint8)
+    # Fill the board's mounting holes (dark dots of a few px here), which would otherwise
+    # notch its edge in every thresholded blob.
+    small = np.asarray(cv2.morphologyEx(small, cv2.MORPH_CLOSE, _DISC7), dtype=np.uint8)
     candidates = _coarse_quads(small)
     if not candidates:
         return Failure(FailureReason.NO_BOARD, "no bright quadrilateral of board size in view")
-    # The best-scoring quad whose four sides are real edges wins.
+    quads = []
     for coarse in candidates:
         refined: FloatArray | None = coarse / k if k < 1.0 else coarse
         for half in (PROFILE_HALF_PX * 2, PROFILE_HALF_PX):
             if refined is not None:
                 refined = _refine_quad(white, refined, half)
         if refined is not None:
-            return refined
-    return Failure(FailureReason.NO_BOARD, "board edges could not be located")
+            quads.append(refined)
+    if not quads:
+        return Failure(FailureReason.NO_BOARD, "board edges could not be located")
+    return quads
 
 
 def track_board_quad(image_bgr: U8Image, prev_px: FloatArray,
@@ -191,49 +212,76 @@ def _coarse_quads(small: U8Image, keep: int = 3) -> list[FloatArray]:
 
     Thresholds are swept from Otsu's upwards; at each, the large bright blobs (closed first,
     so a dark cable across the board does not split it) are scored by how well their hull
-    fills a 4-corner polygon; the best ones over all thresholds are returned.
+    fills a 4-corner polygon. A board lit unevenly is cut by every global threshold, so it
+    is also flooded from the innermost pixel of each large blob, following slow changes of
+    brightness and stopping at its sharp edge. The best quads of all are returned.
     """
-    area_img = float(small.shape[0] * small.shape[1])
     otsu, _ = cv2.threshold(small, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
     top = float(np.percentile(small[::3, ::3], 99.5))
-    # Open: drop a light cable leaving the board; close: bridge a dark one across it.
-    open_k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
-    close_k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))
     found: list[tuple[float, FloatArray]] = []
+    seeds: list[tuple[int, int]] = []
     for frac in (0.0, 0.15, 0.3, 0.45, 0.6, -0.15):
-        t = otsu + frac * (top - otsu)
-        _, bw = cv2.threshold(small, t, 255, cv2.THRESH_BINARY)
-        bw = cv2.morphologyEx(bw, cv2.MORPH_OPEN, open_k)
-        bw = cv2.morphologyEx(bw, cv2.MORPH_CLOSE, close_k)
-        contours, _ = cv2.findContours(bw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        contours = sorted(contours, key=cv2.contourArea, reverse=True)[:3]
-        areas = [float(cv2.contourArea(c)) for c in contours]
-        if not areas or areas[0] < MIN_AREA_FRACTION * area_img:
-            continue
-        # The board alone, or split in pieces by a cable across it: the largest blob with
-        # each large one after it.
-        groups = [[0]] + [[0, j] for j in (1, 2) if j < len(areas)
-                          and areas[j] > 0.05 * areas[0]]
-        if len(groups) == 3:
-            groups.append([0, 1, 2])
-        for grp in groups:
-            cnt = np.concatenate([contours[j] for j in grp])
-            area = sum(areas[j] for j in grp)
-            quad = _hull_quad(cnt)
-            if quad is None:
-                continue
-            qa = abs(cv2.contourArea(quad.astype(np.float32)))
-            if qa <= 0:
-                continue
-            fill = area / qa
-            cover = cv2.contourArea(cv2.convexHull(cnt)) / qa
-            if fill < 0.85 or not 0.95 < cover < 1.05 or not _inside(quad, small.shape, 4.0):
-                continue
-            score = qa * min(fill, 1.0) ** 2 * (1.0 - abs(1.0 - cover)) ** 2
-            if not any(np.abs(quad - q).max() < 3.0 for _, q in found):
-                found.append((score, quad))
+        _, bw = cv2.threshold(small, otsu + frac * (top - otsu), 255, cv2.THRESH_BINARY)
+        seeds += _add_blob_quads(np.asarray(bw, dtype=np.uint8), found)
+    done = np.zeros((small.shape[0] + 2, small.shape[1] + 2), np.uint8)
+    for x, y in seeds:
+        if done[y + 1, x + 1]:
+            continue  # already inside a flooded region
+        flood = np.zeros_like(done)
+        cv2.floodFill(small, flood, (x, y), 255, FLOOD_STEP, FLOOD_STEP,
+                      4 | cv2.FLOODFILL_MASK_ONLY | (255 << 8))
+        done |= flood
+        _add_blob_quads(flood[1:-1, 1:-1], found)
     found.sort(key=lambda f: -f[0])
     return [q for _, q in found[:keep]]
+
+
+def _add_blob_quads(bw: U8Image, found: list[tuple[float, FloatArray]]
+                    ) -> list[tuple[int, int]]:
+    """Append (score, quad) for the large blobs of the binary ``bw`` that fill a quad well.
+
+    The largest blob alone and joined with each other large one (the board split in pieces
+    by a cable across it); quads already in ``found`` (within 3 px) are skipped.
+
+    Returns:
+        The innermost pixel (x, y) of each large blob: a seed to flood the board from.
+    """
+    area_img = float(bw.shape[0] * bw.shape[1])
+    # Open: drop a light cable leaving the board; close: bridge a dark one across it.
+    bw = np.asarray(cv2.morphologyEx(cv2.morphologyEx(bw, cv2.MORPH_OPEN, _DISC5),
+                                     cv2.MORPH_CLOSE, _DISC7), dtype=np.uint8)
+    contours, _ = cv2.findContours(bw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours = sorted(contours, key=cv2.contourArea, reverse=True)[:3]
+    areas = [float(cv2.contourArea(c)) for c in contours]
+    if not areas or areas[0] < MIN_AREA_FRACTION * area_img:
+        return []
+    dist = cv2.distanceTransform(bw, cv2.DIST_L2, 3)
+    seeds = []
+    for c, a in zip(contours, areas, strict=True):
+        if a >= MIN_AREA_FRACTION * area_img:
+            x, y, w, h = cv2.boundingRect(c)
+            r, q = np.unravel_index(int(np.argmax(dist[y:y + h, x:x + w])), (h, w))
+            seeds.append((int(x + q), int(y + r)))
+    groups = [[0]] + [[0, j] for j in (1, 2) if j < len(areas) and areas[j] > 0.05 * areas[0]]
+    if len(groups) == 3:
+        groups.append([0, 1, 2])
+    for grp in groups:
+        cnt = np.concatenate([contours[j] for j in grp])
+        area = sum(areas[j] for j in grp)
+        quad = _hull_quad(cnt)
+        if quad is None:
+            continue
+        qa = abs(cv2.contourArea(quad.astype(np.float32)))
+        if qa <= 0:
+            continue
+        fill = area / qa
+        cover = cv2.contourArea(cv2.convexHull(cnt)) / qa
+        if fill < 0.85 or not 0.95 < cover < 1.05 or not _inside(quad, bw.shape, 4.0):
+            continue
+        score = qa * min(fill, 1.0) ** 2 * (1.0 - abs(1.0 - cover)) ** 2
+        if not any(np.abs(quad - q).max() < 3.0 for _, q in found):
+            found.append((score, quad))
+    return seeds
 
 
 def _inside(quad: FloatArray, shape: tuple[int, ...], tol: float) -> bool:
@@ -347,7 +395,15 @@ def _fit_side(g: U8Image, a: FloatArray, b: FloatArray, centre: FloatArray,
     prof = sample_bilinear(g, pts[..., 0], pts[..., 1]).mean(axis=0)
     prof[:, 1:-1] = 0.25 * prof[:, :-2] + 0.5 * prof[:, 1:-1] + 0.25 * prof[:, 2:]
     grad = prof[:, 2:] - prof[:, :-2]  # derivative along the outward normal, at offs[1:-1]
-    k = np.argmin(grad, axis=1)  # bright inside -> dark outside: most negative step
+    # Bright inside -> dark outside: the most negative step of the profile closed along the
+    # normal, which fills dark dips narrower than the board's mounting holes (about 1.2 % of
+    # its side), so a hole by the edge is not taken for it; the step is then located on the
+    # profile itself, within 2 px.
+    hole = 2 * int(0.0075 * length) + 1
+    closed = grey_closing(prof, size=(1, hole), mode="nearest") if hole >= 3 else prof
+    k0 = np.argmin(closed[:, 2:] - closed[:, :-2], axis=1)
+    near = np.abs(np.arange(grad.shape[1])[None, :] - k0[:, None]) <= 2
+    k = np.argmin(np.where(near, grad, np.inf), axis=1)
     rows = np.arange(len(k))
     strength = -grad[rows, k]
     ok = (k > 0) & (k < grad.shape[1] - 1) & (strength > 6.0)
@@ -446,8 +502,18 @@ def orient_quad(gray: U8Image, quad: FloatArray,
     Returns:
         (pose, score) or ``Failure(NO_BOARD)`` when no order matches the layout.
     """
+    return orient_quads(gray, [quad], template)
+
+
+def orient_quads(gray: U8Image, quads: list[FloatArray],
+                 template: BoardTemplate) -> tuple[BoardPose, float] | Failure:
+    """Pick the quad and corner order whose rectified image matches the spec best.
+
+    Returns:
+        (pose, score) or ``Failure(NO_BOARD)`` when no order of any quad matches the layout.
+    """
     b = template.board
-    poses = order_candidates(quad, (b.width_mm, b.height_mm))
+    poses = [p for q in quads for p in order_candidates(q, (b.width_mm, b.height_mm))]
     scores = [score_order(gray, p, template) for p in poses]
     best = int(np.argmax(scores))
     if scores[best] < MIN_ORDER_SCORE:
@@ -489,12 +555,12 @@ def find_board(image_bgr: U8Image, board: BoardSpec,
         The pose (corners in board-frame order (0,0), (W,0), (W,H), (0,H)), or
         ``Failure(NO_BOARD)``.
     """
-    quad = find_board_quad(image_bgr)
-    if isinstance(quad, Failure):
-        return quad
+    quads = find_board_quads(image_bgr)
+    if isinstance(quads, Failure):
+        return quads
     tpl = template if template is not None else make_template(board)
     gray = np.asarray(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
-    res = orient_quad(gray, quad, tpl)
+    res = orient_quads(gray, quads, tpl)
     if isinstance(res, Failure):
         return res
     return res[0]

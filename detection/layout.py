@@ -70,6 +70,8 @@ MIN_RECT_FILL = 0.86
 MAX_ELLIPSE_RESIDUAL = 0.05
 #: Axis ratio b / a above which an ellipse is a circle.
 CIRCLE_RATIO = 0.85
+#: Level sets tried per blob, sharpest first, until one fits a shape.
+LEVEL_TRIES = 3
 #: A detection is matched to a component only within this centre distance (mm).
 MATCH_GATE_MM = 10.0
 #: Matching cost (mm) added when the detected kind differs from the component's.
@@ -166,18 +168,19 @@ def _open_disc(mask: U8Image, diameter_px: float) -> U8Image:
     return out
 
 
-def _sharpest_level(dark: npt.NDArray[np.float32], grad: npt.NDArray[np.float32],
-                    region: U8Image) -> float | None:
-    """Return the darkness level whose level set in ``region`` has the sharpest outline.
+def _sharpest_levels(dark: npt.NDArray[np.float32], grad: npt.NDArray[np.float32],
+                     region: U8Image) -> list[float]:
+    """Return the darkness levels whose level sets in ``region`` have the sharpest outlines.
 
     A component has a hard outline; its cast shadow is soft. Of the level sets
     ``dark > t`` inside the blob's region, the one whose outer contour has the highest mean
     grey gradient is the component itself; among levels within 85 % of the best, the
-    lowest (the largest region, so inner markings are not taken for the outline) wins.
+    lowest (the largest region, so inner markings are not taken for the outline) comes
+    first, then the other levels, sharpest first.
     """
     inside = dark[region > 0]
     if inside.size == 0:
-        return None
+        return []
     hi = float(np.percentile(inside, 98))
     levels = np.linspace(DARK_FRACTION, max(DARK_FRACTION + 0.01, hi - 0.05), 12)
     found: list[tuple[float, float]] = []
@@ -193,12 +196,11 @@ def _sharpest_level(dark: npt.NDArray[np.float32], grad: npt.NDArray[np.float32]
         score = float(grad[pts[:, 1], pts[:, 0]].mean())
         found.append((float(t), score))
     if not found:
-        return None
+        return []
     best = max(f[1] for f in found)
-    for t, score in found:  # levels ascend: the first good one is the largest
-        if score >= 0.85 * best:
-            return t
-    return None  # pragma: no cover
+    # levels ascend: the first good one is the largest
+    first = next(t for t, score in found if score >= 0.85 * best)
+    return [first] + [t for t, _ in sorted(found, key=lambda f: -f[1]) if t != first]
 
 
 def fit_blob(contour: npt.NDArray[Any], to_mm: FloatArray, s: float) -> DetectedShape:
@@ -338,14 +340,19 @@ def shapes_from_score(dark: F32Image, size_mm: tuple[float, float],
         region = np.asarray(cv2.dilate(
             np.where(labels[y0:y1, x0:x1] == k, np.uint8(255), np.uint8(0)), grow), np.uint8)
         sub_dark = dark[y0:y1, x0:x1]
-        t = _sharpest_level(sub_dark, grad[y0:y1, x0:x1], region)
-        if t is None:
-            continue
-        level = np.where((sub_dark > t) & (region > 0), np.uint8(255), np.uint8(0))
-        contours, _ = cv2.findContours(level, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        for cnt in contours:
-            if cv2.contourArea(cnt) / (s * s) >= MIN_AREA_MM2:
-                out.append(fit_blob(cnt + np.array([x0, y0], np.int32), to_mm, s))
+        # The sharpest outline is the component's; where it fits no shape (a level just
+        # taking in a rim of shadow), the next sharpest that does.
+        fits: list[list[DetectedShape]] = []
+        for t in _sharpest_levels(sub_dark, grad[y0:y1, x0:x1], region)[:LEVEL_TRIES]:
+            level = np.where((sub_dark > t) & (region > 0), np.uint8(255), np.uint8(0))
+            contours, _ = cv2.findContours(level, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            fits.append([fit_blob(cnt + np.array([x0, y0], np.int32), to_mm, s)
+                         for cnt in contours if cv2.contourArea(cnt) / (s * s) >= MIN_AREA_MM2])
+            if fits[-1] and all(f.kind != ShapeKind.BLOB for f in fits[-1]):
+                break
+        else:
+            fits = fits[:1]
+        out.extend(fits[-1] if fits else [])
     return out
 
 

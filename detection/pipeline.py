@@ -24,11 +24,11 @@ from data.types import BoardPose, Centreline, Failure, FailureReason, FrameDetec
 from detection.assemble import Piece, assemble, end_direction, open_board
 from detection.board import (
     BoardTemplate,
-    find_board_quad,
+    find_board_quads,
     free_orientation,
     grow_shape,
     make_template,
-    orient_quad,
+    orient_quads,
     pose_from_corners,
     track_board_quad,
 )
@@ -179,18 +179,20 @@ class Detector:
 
     # --- stages ---------------------------------------------------------------------------
 
-    def _pose(self, img: U8Image, quad: FloatArray) -> BoardPose | Failure:
-        """Order the quad's corners: keep the cached order while the board has not moved."""
+    def _pose(self, img: U8Image, quads: list[FloatArray]) -> BoardPose | Failure:
+        """Pick the board's quad and order its corners: keep the cached board while it has
+        not moved; with a spec, the quad and order that match the layout best."""
         if self._cache is not None:
             prev = self._cache.corners_px
-            for k in range(4):
-                q = np.roll(quad, -k, axis=0)
-                if np.hypot(*(q - prev).T).max() <= STABLE_PX:
-                    return pose_from_corners(q, self.size_mm)
+            for quad in quads:
+                for k in range(4):
+                    q = np.roll(quad, -k, axis=0)
+                    if np.hypot(*(q - prev).T).max() <= STABLE_PX:
+                        return pose_from_corners(q, self.size_mm)
         if self._template is None:
-            return free_orientation(quad, self.size_mm)
+            return free_orientation(quads[0], self.size_mm)
         gray = np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
-        res = orient_quad(gray, quad, self._template)
+        res = orient_quads(gray, quads, self._template)
         return res if isinstance(res, Failure) else res[0]
 
     def _layout(self, img: U8Image, pose: BoardPose
@@ -408,10 +410,10 @@ class Detector:
         if tracked is not None:
             pose: BoardPose | Failure = pose_from_corners(tracked, self.size_mm)
         else:
-            quad = find_board_quad(img)
-            if isinstance(quad, Failure):
-                return quad
-            pose = self._pose(img, quad)
+            quads = find_board_quads(img)
+            if isinstance(quads, Failure):
+                return quads
+            pose = self._pose(img, quads)
         times["board"] = _ms(t)
         if isinstance(pose, Failure):
             return pose

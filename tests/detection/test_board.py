@@ -71,6 +71,38 @@ def test_synthetic_scenes(board: BoardSpec, seed: int) -> None:
     assert _corner_error(pose, scene.camera, board) < 2.0
 
 
+@pytest.mark.parametrize("seed", [50, 105])
+def test_unevenly_lit_board_with_mounting_holes(board: BoardSpec, seed: int) -> None:
+    # Rendered scenes whose board every global threshold cuts (its far side lies in the
+    # light's falloff, as dark as the table; holes notch its edge): the board is flooded from
+    # inside, and the candidate whose layout matches is kept. Both were NO_BOARD before.
+    scene = render_scene(board, np.random.default_rng(seed))
+    pose = find_board(scene.image, board)
+    assert isinstance(pose, BoardPose), pose
+    assert _corner_error(pose, scene.camera, board) < 2.0
+
+
+def test_mounting_hole_by_the_edge_is_not_the_edge(board: BoardSpec) -> None:
+    # A row of dark holes a few px inside each side, stronger than the board-to-table step:
+    # the side fit must stay on the board's edge, not on the row of holes.
+    cam = look_at_camera(board, SIZE, tilt_deg=5.0, tilt_azimuth_deg=0.0, roll_deg=30.0,
+                         hfov_deg=55.0, fill=0.75)
+    img = _photo(board, cam, seed=3).astype(np.float32)
+    t = np.linspace(6.0, board.width_mm - 6.0, 40)
+    inset = 4.0  # mm from the edge to the centres of holes of 2 mm radius, as on the NIST board
+    px_mm = float(np.hypot(*(cam.project(np.array([[0.0, 0.0], [1.0, 0.0]]))[1]
+                             - cam.project(np.array([[0.0, 0.0], [1.0, 0.0]]))[0])))
+    w, h = board.width_mm, board.height_mm
+    for xy in (np.c_[t, np.full_like(t, inset)], np.c_[t, np.full_like(t, h - inset)],
+               np.c_[np.full_like(t, inset), t], np.c_[np.full_like(t, w - inset), t]):
+        for x, y in cam.project(xy):
+            cv2.circle(img, (round(x * 16), round(y * 16)), round(2.0 * px_mm * 16),
+                       (40, 40, 40), -1, cv2.LINE_AA, shift=4)
+    pose = find_board(np.clip(img, 0, 255).astype(np.uint8), board)
+    assert isinstance(pose, BoardPose), pose
+    assert _corner_error(pose, cam, board) < 1.5
+
+
 @pytest.mark.parametrize(("tilt", "roll"), [(30.0, 90.0), (30.0, 200.0), (0.0, 0.0),
                                             (15.0, -90.0)])
 def test_tilt_and_rotation(board: BoardSpec, tilt: float, roll: float) -> None:

@@ -24,6 +24,7 @@ from detection.layout import (
     layout_from_shapes,
     match_components,
     shapes_from_mask,
+    shapes_from_score,
     spec_from_shapes,
 )
 
@@ -156,6 +157,23 @@ def test_fit_rect_ellipse_circle() -> None:
 
 def _det(kind: ShapeKind, shape: Circle | Rect | Ellipse, area: float = 100.0) -> DetectedShape:
     return DetectedShape(kind, shape, shape.center, area, 1.0)
+
+
+@pytest.mark.parametrize(("grow_px", "half_deg"), [(5, 20), (5, 60), (8, 40)])
+def test_peg_with_a_hard_edged_shadow_is_still_a_circle(grow_px: int, half_deg: int) -> None:
+    # A peg (6.5 mm radius at 2 px/mm) with a wedge of darker shadow as sharp as itself: the
+    # largest sharp level set takes the wedge in and fits no shape; the next one is the peg.
+    dark = np.zeros((120, 120), np.float32)
+    cv2.circle(dark, (60, 60), 13, 0.9, -1, cv2.LINE_AA)
+    wedge = np.zeros_like(dark)
+    cv2.ellipse(wedge, (60, 60), (13 + grow_px, 13 + grow_px), 0, -half_deg, half_deg, 0.5, -1,
+                cv2.LINE_AA)
+    shapes = shapes_from_score(np.maximum(dark, wedge), (60.0, 60.0))
+    assert [s.kind for s in shapes] == [ShapeKind.CIRCLE]
+    assert isinstance(shapes[0].shape, Circle)
+    # pixel (60, 60) is board (30.25, 29.75) mm: pixel centres, y up
+    assert np.hypot(*(np.array(shapes[0].center_mm) - (30.25, 29.75))) < 0.3
+    assert abs(shapes[0].shape.radius - 6.5) < 0.5
 
 
 def test_matching_gates_and_prefers_the_same_kind() -> None:
