@@ -180,10 +180,12 @@ def find_board_quads(image_bgr: U8Image) -> list[FloatArray] | Failure:
     quads = []
     for coarse in candidates:
         refined: FloatArray | None = coarse / k if k < 1.0 else coarse
+        if any(np.abs(refined - q).max() < 2.0 / k for q in quads):
+            continue  # it would refine to a quad already found
         for half in (PROFILE_HALF_PX * 2, PROFILE_HALF_PX):
             if refined is not None:
                 refined = _refine_quad(white, refined, half)
-        if refined is not None:
+        if refined is not None and not any(np.abs(refined - q).max() < 1.0 for q in quads):
             quads.append(refined)
     if not quads:
         return Failure(FailureReason.NO_BOARD, "board edges could not be located")
@@ -213,7 +215,7 @@ def _coarse_quads(small: U8Image, keep: int = 3) -> list[FloatArray]:
     Thresholds are swept from Otsu's upwards; at each, the large bright blobs (closed first,
     so a dark cable across the board does not split it) are scored by how well their hull
     fills a 4-corner polygon. A board lit unevenly is cut by every global threshold, so it
-    is also flooded from the innermost pixel of each large blob, following slow changes of
+    is also flooded from inside each large blob, following slow changes of
     brightness and stopping at its sharp edge. The best quads of all are returned.
     """
     otsu, _ = cv2.threshold(small, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
@@ -231,20 +233,21 @@ def _coarse_quads(small: U8Image, keep: int = 3) -> list[FloatArray]:
         cv2.floodFill(small, flood, (x, y), 255, FLOOD_STEP, FLOOD_STEP,
                       4 | cv2.FLOODFILL_MASK_ONLY | (255 << 8))
         done |= flood
-        _add_blob_quads(flood[1:-1, 1:-1], found)
+        _add_blob_quads(flood[1:-1, 1:-1], found, want_seeds=False)
     found.sort(key=lambda f: -f[0])
     return [q for _, q in found[:keep]]
 
 
-def _add_blob_quads(bw: U8Image, found: list[tuple[float, FloatArray]]
-                    ) -> list[tuple[int, int]]:
+def _add_blob_quads(bw: U8Image, found: list[tuple[float, FloatArray]],
+                    want_seeds: bool = True) -> list[tuple[int, int]]:
     """Append (score, quad) for the large blobs of the binary ``bw`` that fill a quad well.
 
     The largest blob alone and joined with each other large one (the board split in pieces
     by a cable across it); quads already in ``found`` (within 3 px) are skipped.
 
     Returns:
-        The innermost pixel (x, y) of each large blob: a seed to flood the board from.
+        With ``want_seeds``, a pixel (x, y) inside each large blob, at its centre when that is
+        in it: a seed to flood the board from.
     """
     area_img = float(bw.shape[0] * bw.shape[1])
     # Open: drop a light cable leaving the board; close: bridge a dark one across it.
@@ -255,13 +258,19 @@ def _add_blob_quads(bw: U8Image, found: list[tuple[float, FloatArray]]
     areas = [float(cv2.contourArea(c)) for c in contours]
     if not areas or areas[0] < MIN_AREA_FRACTION * area_img:
         return []
-    dist = cv2.distanceTransform(bw, cv2.DIST_L2, 3)
     seeds = []
     for c, a in zip(contours, areas, strict=True):
-        if a >= MIN_AREA_FRACTION * area_img:
+        if a < MIN_AREA_FRACTION * area_img or not want_seeds:
+            continue
+        m = cv2.moments(c)
+        cx, cy = int(m["m10"] / m["m00"]), int(m["m01"] / m["m00"])
+        if not bw[cy, cx]:  # the centre falls on a component: the blob's innermost pixel
             x, y, w, h = cv2.boundingRect(c)
-            r, q = np.unravel_index(int(np.argmax(dist[y:y + h, x:x + w])), (h, w))
-            seeds.append((int(x + q), int(y + r)))
+            dist = cv2.distanceTransform(np.ascontiguousarray(bw[y:y + h, x:x + w]),
+                                         cv2.DIST_L2, 3)
+            r, q = np.unravel_index(int(np.argmax(dist)), (h, w))
+            cx, cy = int(x + q), int(y + r)
+        seeds.append((cx, cy))
     groups = [[0]] + [[0, j] for j in (1, 2) if j < len(areas) and areas[j] > 0.05 * areas[0]]
     if len(groups) == 3:
         groups.append([0, 1, 2])
