@@ -179,9 +179,10 @@ def find_board_quads(image_bgr: U8Image) -> list[FloatArray] | Failure:
         return Failure(FailureReason.NO_BOARD, "no bright quadrilateral of board size in view")
     quads = []
     for coarse in candidates:
-        refined: FloatArray | None = coarse / k if k < 1.0 else coarse
-        if any(np.abs(refined - q).max() < 2.0 / k for q in quads):
+        start = coarse / k if k < 1.0 else coarse
+        if any(np.abs(start - q).max() < 2.0 / k for q in quads):
             continue  # it would refine to a quad already found
+        refined: FloatArray | None = start
         for half in (PROFILE_HALF_PX * 2, PROFILE_HALF_PX):
             if refined is not None:
                 refined = _refine_quad(white, refined, half)
