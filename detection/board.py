@@ -177,7 +177,7 @@ def find_board_quads(image_bgr: U8Image) -> list[FloatArray] | Failure:
     candidates = _coarse_quads(small)
     if not candidates:
         return Failure(FailureReason.NO_BOARD, "no bright quadrilateral of board size in view")
-    quads = []
+    quads: list[FloatArray] = []
     for coarse in candidates:
         start = coarse / k if k < 1.0 else coarse
         if any(np.abs(start - q).max() < 2.0 / k for q in quads):
