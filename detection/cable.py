@@ -238,7 +238,7 @@ def _clean(mask: BoolArray, min_area_px: int) -> _Parts:
 
 def _cable_like(
     parts: _Parts, min_length_px: float, min_aspect: float, max_width_px: float,
-    extra_aspect: float | None = None,
+    extra_aspect: float | None = None, joint_outline: bool = False,
 ) -> tuple[BoolArray, float]:
     """Keep the elongated components of a mask; return them and their estimated total length.
 
@@ -247,6 +247,10 @@ def _cable_like(
     ``max_width_px``), long (length / width at least ``min_aspect``) and not a filled blob: its
     convex hull is much larger than itself (a curved cable) or its rotated bounding box is
     long and narrow (a straight one). A board with holes passes the first tests, not the last.
+    ``joint_outline`` also takes a component whose hull ratio times bounding-box aspect is at
+    least ``min_aspect``: a light cable found by contrast is widened by its own cast shadow,
+    most when it lies across the light, and a short, gently curved one is then neither
+    hollow nor narrow enough alone (a board with holes is neither by far).
 
     Once a cable-like component is found, any other component at most ``_EXTRA_WIDTH`` times
     as wide as the longest one, at least ``min_length_px`` long and with length / width at
@@ -278,7 +282,8 @@ def _cable_like(
         hull_ratio = float(cv2.contourArea(cv2.convexHull(pts))) / area
         (_, (rw, rh), _) = cv2.minAreaRect(pts)
         rect_aspect = max(rw, rh) / max(1.0, min(rw, rh))
-        if hull_ratio >= 2.0 or rect_aspect >= min_aspect:
+        if hull_ratio >= 2.0 or rect_aspect >= min_aspect or \
+                (joint_outline and hull_ratio * rect_aspect >= min_aspect):
             keep[k] = True
     if keep.any():
         ref = widths[int(np.argmax(np.where(keep, lengths, -1.0)))]
@@ -445,7 +450,8 @@ def segment_cable(
         raw = ((diff > thr) | (dark & ~cut)) & ~drop
         parts = _clean(raw, min_area)
         _drop_shadows(parts, lit, drop)
-        m, score = _cable_like(parts, min_len, min_aspect, max_width, extra_aspect)
+        m, score = _cable_like(parts, min_len, min_aspect, max_width, extra_aspect,
+                               joint_outline=True)
         if score <= 0:
             return Failure(FailureReason.NO_CABLE, f"no cable-like region of {color!r} "
                                                    "standing out of the background")

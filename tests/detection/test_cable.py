@@ -281,3 +281,18 @@ def test_component_shadows_are_cut_off_the_cable() -> None:
     assert not isinstance(mask, Failure), mask
     assert (mask & truth).sum() / truth.sum() > 0.7
     assert (mask & band).sum() < 0.05 * band.sum()
+
+
+def test_short_contrast_cable_across_the_light_is_kept() -> None:
+    # A short, nearly straight white cable lying across the light: its own cast shadow
+    # widens it so much that neither its bounding box (length / width < 6) nor its hull (not
+    # hollow) alone says cable; both together do.
+    img = white_board()
+    t = np.linspace(0.0, 1.0, 300)
+    c = np.stack([200 + 110 * t + 4 * np.sin(2 * np.pi * t),
+                  300 - 110 * t + 4 * np.sin(2 * np.pi * t)], axis=1)
+    truth = draw_shaded(img, c, (240, 240, 238))
+    mask = segment_cable(img, "white", contrast=True)
+    assert not isinstance(mask, Failure), mask
+    assert (mask & truth).sum() / truth.sum() > 0.7
+    assert mask.sum() < 2.5 * truth.sum()
