@@ -73,6 +73,8 @@ EDGE_BAND_PX = 3
 RING_MM = (12.0, 80.0)
 #: Assembled paths shorter than this (mm) are not a cable (a shadow edge, a speck).
 MIN_CABLE_MM = 80.0
+#: ... unless it leaves the board, the cable being seen on the table around it, and is this long.
+MIN_ENTRY_MM = 20.0
 #: A second traced path at least this share of the longest one makes the frame ambiguous.
 AMBIGUOUS_RATIO = 0.5
 #: The shortest cable piece kept, as a share of the image's smaller side.
@@ -473,11 +475,15 @@ class Detector:
         tunnels = [c.tunnel.entrances for c in layout.board.components if c.tunnel is not None]
         if self._open is None or self._open[0] is not layout:
             self._open = (layout, open_board(size, [c.outline() for c in layout.board.components]))
-        joined = [p for p in assemble(pieces, size, tunnels, self._open[1])
-                  if p.length >= MIN_CABLE_MM]
+        chains = assemble(pieces, size, tunnels, self._open[1])
+        joined = [p for p in chains if p.length >= MIN_CABLE_MM]
         if not joined:
-            return Failure(FailureReason.NO_CABLE,
-                           f"only short cable-like pieces (< {MIN_CABLE_MM:g} mm) on the board")
+            # A cable lying mostly on the table may reach onto the board with one end only:
+            # a short piece that leaves the board, with the cable seen around it.
+            joined = [p for p in chains if p.length >= MIN_ENTRY_MM and any(p.leaves)]
+            if not joined or not self._off_board(img, cache):
+                return Failure(FailureReason.NO_CABLE, f"only short cable-like pieces "
+                                                       f"(< {MIN_CABLE_MM:g} mm) on the board")
         best = joined[0]
         if len(joined) > 1 and joined[1].length >= AMBIGUOUS_RATIO * best.length:
             return Failure(FailureReason.AMBIGUOUS_CABLE,

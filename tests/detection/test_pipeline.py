@@ -269,3 +269,26 @@ def test_a_black_cable_its_colour_class_misses_is_found_by_contrast(board: Board
     assert res.cable.points_mm is not None
     got = encode_path(graph, res.cable.points_mm).sequence
     assert got in (truth, truth[::-1])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_cable_on_the_table_reaching_onto_the_board_is_found(board: BoardSpec,
+                                                               seed: int) -> None:
+    # 260 mm on the table left of the board, then 35 mm onto it (free of components): the
+    # on-board end alone is shorter than a cable, but it leaves the board and the cable is
+    # seen around it.
+    table = np.stack([np.full(30, -60.0), np.linspace(320.0, 110.0, 30)], axis=1)
+    bend = np.array([[-55.0, 95.0], [-40.0, 88.0], [-20.0, 86.0], [0.0, 86.0]])
+    path = np.concatenate([table, bend, np.stack([np.linspace(5.0, 35.0, 7),
+                                                  np.full(7, 86.0)], axis=1)])
+    graph = build_graph(board)
+    truth = encode_path(graph, path).sequence
+    scene = render_scene(board, np.random.default_rng(seed), path_mm=path, color="red",
+                         difficulty=0.2)
+    res = Detector(board, color="red").detect(scene.image)
+    assert isinstance(res, FrameDetection), res
+    assert res.cable.points_mm is not None
+    ends = res.cable.points_mm[[0, -1]]
+    inside = ends[np.argmax(ends[:, 0])]
+    assert np.hypot(*(inside - (35.0, 86.0))) < 3.0
+    assert encode_path(graph, res.cable.points_mm).sequence in (truth, truth[::-1])
