@@ -30,7 +30,7 @@ COARSE_SIDE_PX = 480
 MIN_AREA_FRACTION = 0.02
 #: Half-length (px, full resolution) of the grey profiles taken across each side.
 PROFILE_HALF_PX = 7
-#: Flood fill of the board: neighbouring grey levels (small, blurred frame) that join.
+#: Flood fill of the board: neighbouring grey levels (small frame, unblurred) that join.
 FLOOD_STEP = 2
 _DISC5 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
 _DISC7 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))
@@ -170,11 +170,14 @@ def find_board_quads(image_bgr: U8Image) -> list[FloatArray] | Failure:
     k = min(1.0, COARSE_SIDE_PX / max(h, w))
     small = cv2.resize(white, (round(w * k), round(h * k)), interpolation=cv2.INTER_AREA) \
         if k < 1.0 else white
-    small = np.asarray(cv2.GaussianBlur(small, (5, 5), 0), dtype=np.uint8)
     # Fill the board's mounting holes (dark dots of a few px here), which would otherwise
-    # notch its edge in every thresholded blob.
+    # notch its edge in every blob. The thresholds see a blurred copy; the flood fill an
+    # unblurred one, where the board's edge is a step of a pixel or two, not a ramp it leaks
+    # down.
+    sharp = np.asarray(cv2.morphologyEx(small, cv2.MORPH_CLOSE, _DISC7), dtype=np.uint8)
+    small = np.asarray(cv2.GaussianBlur(small, (5, 5), 0), dtype=np.uint8)
     small = np.asarray(cv2.morphologyEx(small, cv2.MORPH_CLOSE, _DISC7), dtype=np.uint8)
-    candidates = _coarse_quads(small)
+    candidates = _coarse_quads(small, sharp)
     if not candidates:
         return Failure(FailureReason.NO_BOARD, "no bright quadrilateral of board size in view")
     quads: list[FloatArray] = []
@@ -210,8 +213,10 @@ def track_board_quad(image_bgr: U8Image, prev_px: FloatArray,
     return refined
 
 
-def _coarse_quads(small: U8Image, keep: int = 3) -> list[FloatArray]:
+def _coarse_quads(small: U8Image, sharp: U8Image, keep: int = 3) -> list[FloatArray]:
     """Return up to ``keep`` bright convex quadrilaterals (4, 2) in the small frame, best first.
+
+    ``small`` is the small frame blurred, ``sharp`` the same unblurred (for the flood).
 
     Thresholds are swept from Otsu's upwards; at each, the large bright blobs (closed first,
     so a dark cable across the board does not split it) are scored by how well their hull
@@ -231,7 +236,7 @@ def _coarse_quads(small: U8Image, keep: int = 3) -> list[FloatArray]:
         if done[y + 1, x + 1]:
             continue  # already inside a flooded region
         flood = np.zeros_like(done)
-        cv2.floodFill(small, flood, (x, y), 255, FLOOD_STEP, FLOOD_STEP,
+        cv2.floodFill(sharp, flood, (x, y), 255, FLOOD_STEP, FLOOD_STEP,
                       4 | cv2.FLOODFILL_MASK_ONLY | (255 << 8))
         done |= flood
         _add_blob_quads(flood[1:-1, 1:-1], found, want_seeds=False)

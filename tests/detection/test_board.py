@@ -71,11 +71,12 @@ def test_synthetic_scenes(board: BoardSpec, seed: int) -> None:
     assert _corner_error(pose, scene.camera, board) < 2.0
 
 
-@pytest.mark.parametrize("seed", [50, 105])
+@pytest.mark.parametrize("seed", [50, 105, 197])
 def test_unevenly_lit_board_with_mounting_holes(board: BoardSpec, seed: int) -> None:
     # Rendered scenes whose board every global threshold cuts (its far side lies in the
     # light's falloff, as dark as the table; holes notch its edge): the board is flooded from
-    # inside, and the candidate whose layout matches is kept. Both were NO_BOARD before.
+    # inside, and the candidate whose layout matches is kept. All were NO_BOARD before (197:
+    # until the flood ran on the unblurred frame: a blurred edge is a ramp it leaks down).
     scene = render_scene(board, np.random.default_rng(seed))
     pose = find_board(scene.image, board)
     assert isinstance(pose, BoardPose), pose
