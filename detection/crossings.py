@@ -26,7 +26,7 @@ Coordinates are ``rc`` (row, col) pixels, float64.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -96,6 +96,7 @@ class Resolution:
         lanes: edge id -> how many cables run along it (1, or 2 on a shared edge).
         sided: the shared edges whose lanes are known by side (each end a Y of three arms, or
             a free end), so that each lane can be moved onto its cable's centre.
+        regions: the lanes of each region's arms, as paired (lenses left out).
     """
 
     link: dict[Lane, Lane]
@@ -104,6 +105,7 @@ class Resolution:
     dropped: set[int]
     lanes: dict[int, int]
     sided: set[int]
+    regions: list[list[Lane]] = field(default_factory=list)
 
 
 def arclen(rc: FloatArray) -> FloatArray:
@@ -335,7 +337,7 @@ def _curvature(pts: FloatArray, hw: float) -> float:
     return signed_angle(fit_direction(a), fit_direction(b)) / mid
 
 
-def _pair_costs(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
+def pair_costs(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
                 cubic: bool = True) -> FloatArray:
     """Return the (k, k) cost (rad^2) of joining each two of ``k`` arms: bending plus width."""
     k = len(arms)
@@ -359,7 +361,7 @@ def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
     if k > 2:
         forbid = {frozenset((i, j)) for i, j in itertools.combinations(range(k), 2)
                   if arms[i][0] == arms[j][0]}
-    cost = _pair_costs(arms, geoms, double, cubic)
+    cost = pair_costs(arms, geoms, double, cubic)
     if k > MAX_EXACT_ARMS:
         return _greedy(arms, cost, forbid), 0.5
     options = matchings(k, forbid)
@@ -611,6 +613,7 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
             kept += [(arm[0], arm[1], c) for c in range(res.lanes[arm[0]])]
         if len(arms) != 3:  # beyond a Y, a cable may cross over before it takes its lane
             res.sided -= {a[0] for a in arms}
+        res.regions.append(kept)
         if len(kept) < 2:
             continue
         pairs, conf = _pair(kept, res.geoms, double, cubic)

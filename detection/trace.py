@@ -23,6 +23,7 @@ from detection.crossings import Lane, resolve
 from detection.crossings import angle as _angle
 from detection.crossings import arclen as _arclen
 from detection.crossings import fit_direction as _fit_direction
+from detection.rings import open_rings
 from detection.skeleton import (
     SkeletonGraph,
     build_graph,
@@ -191,6 +192,7 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
     default_hw = float(np.median(hws)) if hws else 1.0
     res = resolve(g, trim_factor=p.trim_factor, fit_factor=p.fit_factor,
                   merge_factor=p.merge_factor, default_hw=default_hw, cubic=p.cubic_pairing)
+    open_rings(res, cubic=p.cubic_pairing)
     geoms, link, conf_at = res.geoms, res.link, res.conf
 
     def kept(lane: Lane) -> FloatArray:

@@ -606,3 +606,36 @@ def test_curving_cables_through_a_crowded_crossing_keep_their_arcs(width: int) -
     paths = trace_mask(render(curves, width))
     for c in curves[1:]:
         assert sum(covers(p, c, width / 2) for p in paths) == 1
+
+
+def tip_back_in_its_loop(tip_y: float, dx: float) -> FloatArray:
+    """A cable down into a loop whose tip comes back alongside the loop's first stretch.
+
+    It enters the loop at a crossing, turns down its right side, goes round, crosses itself
+    where it came in and arches over the top to come down beside its first stretch, ending
+    at ``tip_y`` (``dx`` px further out): the two lie in one band at the second crossing.
+    """
+    pts = np.array([(300, 40), (300, 120), (300, 200), (340, 235), (372, 262), (385, 310),
+                    (375, 375), (325, 412), (272, 395), (250, 335), (262, 255), (300, 200),
+                    (335, 168), (375, 175), (392 + dx, 205), (388 + dx, 240),
+                    (386 + dx, tip_y)], np.float64)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+    out: FloatArray = CubicSpline(s, pts, axis=0)(np.linspace(0.0, s[-1], 3000))
+    return out
+
+
+@pytest.mark.parametrize(("width", "tip_y", "dx", "photo"), [
+    (11, 285.0, 0.0, False), (11, 285.0, 0.0, True), (9, 300.0, 0.0, True),
+    (11, 305.0, 3.0, True)])
+def test_a_tip_lying_in_its_own_band_does_not_close_a_ring(width: int, tip_y: float, dx: float,
+                                                           photo: bool) -> None:
+    # At the second crossing the tip and the stretch it lies along are one arm: the two
+    # cables arriving there were paired into a ring and the way on left to a piece of its
+    # own. A cable has two ends: the ring is opened, the cable traced as one path.
+    c = tip_back_in_its_loop(tip_y, dx)
+    paths = trace_mask(render([c], width), params=PHOTO_MASKS if photo else None)
+    assert len(paths) == 1, [p.length_px for p in paths]
+    p = paths[0]
+    assert abs(p.length_px - length(c)) / length(c) < 0.06
+    assert float(np.mean(dist_to(p.points_px, c) <= width / 2)) > 0.97
+    assert float(np.mean(dist_to(c, p.points_px) <= width / 2)) > 0.95
