@@ -118,6 +118,20 @@ class _Masks:
 
 
 @dataclass(frozen=True, eq=False)
+class _CableMask:
+    """The cable mask of a search window and how it was found.
+
+    Attributes:
+        mask: (y1 - y0, x1 - x0) bool, the window's cable pixels.
+        by_contrast: found by contrast to the board (a white, grey or faint black cable),
+            not by a colour class: the stubs beyond tunnel mouths are looked for the same way.
+    """
+
+    mask: npt.NDArray[np.bool_]
+    by_contrast: bool
+
+
+@dataclass(frozen=True, eq=False)
 class _Cache:
     """What one board pose gives: the layout and the cable-search masks."""
 
@@ -169,8 +183,6 @@ class Detector:
         self._ambiguous: Failure | None = None
         #: where a cable would be seen on the board (``assemble.open_board``), per layout
         self._open: tuple[Layout, shapely.Geometry] | None = None
-        #: the last board mask was found by contrast (the stubs are looked for the same way)
-        self._by_contrast = color in _CONTRAST_COLORS
 
     @property
     def detections(self) -> tuple[BoardPose, tuple[DetectedShape, ...]] | None:
@@ -198,7 +210,7 @@ class Detector:
         return res if isinstance(res, Failure) else res[0]
 
     def _layout(self, img: U8Image, pose: BoardPose
-                ) -> tuple[_Cache, npt.NDArray[np.bool_] | Failure | None] | Failure:
+                ) -> tuple[_Cache, _CableMask | Failure | None] | Failure:
         """Return the cached layout while the board is still, else detect it anew.
 
         A new layout is detected with the cable left out: the cable is segmented first
@@ -219,7 +231,7 @@ class Detector:
         if not isinstance(mask, Failure):
             x0, y0, x1, y1 = roi
             ignore = np.zeros(shape, np.bool_)
-            ignore[y0:y1, x0:x1] = mask
+            ignore[y0:y1, x0:x1] = mask.mask
         shapes, score = detect_components(img, pose, self.size_mm, ignore=ignore)
         if self.board is None:
             layout: Layout | Failure = layout_free_from_shapes(shapes, pose, self.size_mm)
@@ -315,8 +327,8 @@ class Detector:
 
     def _segment(self, img: U8Image, roi: tuple[int, int, int, int],
                  exclude: npt.NDArray[np.bool_], color: str | None = None, *,
-                 on_board: bool = True) -> npt.NDArray[np.bool_] | Failure:
-        """Return the cable mask (y1 - y0, x1 - x0) bool of the search window, or a Failure.
+                 on_board: bool = True) -> _CableMask | Failure:
+        """Return the cable mask of the search window, or a Failure.
 
         Args:
             color: the colour to look for; default the one in use for this board.
@@ -328,32 +340,33 @@ class Detector:
         crop = img[y0:y1, x0:x1]  # a view: OpenCV takes strided rows, no copy needed
         col = self._color if color is None else color
         min_piece = MIN_PIECE_FRACTION * min(img.shape[0], img.shape[1])
-        if on_board:
-            self._by_contrast = col in _CONTRAST_COLORS
-        if col in _CONTRAST_COLORS and on_board:
+
+        def by_contrast() -> _CableMask | Failure:
             # Long pieces by the segmenter's own aspect; shorter ones of the same width
             # (between components, a curled end) when not stubby.
-            return segment_cable(crop, col, exclude=exclude, max_cables=None,
-                                 min_length_px=min_piece, contrast=True,
-                                 extra_aspect=CONTRAST_EXTRA_ASPECT)
+            m = segment_cable(crop, col, exclude=exclude, max_cables=None,
+                              min_length_px=min_piece, contrast=True,
+                              extra_aspect=CONTRAST_EXTRA_ASPECT)
+            return m if isinstance(m, Failure) else _CableMask(m, True)
+
+        if col in _CONTRAST_COLORS and on_board:
+            return by_contrast()
         if col in _STRICT_COLORS or col in _CONTRAST_COLORS:
-            return segment_cable(crop, col, exclude=exclude, max_cables=None)
-        # The components and tunnels cut the cable in pieces: keep short ones, the tracer
-        # joins them.
-        mask = segment_cable(crop, col, exclude=exclude, max_cables=None,
-                             min_length_px=min_piece, min_aspect=MIN_PIECE_ASPECT)
+            mask = segment_cable(crop, col, exclude=exclude, max_cables=None)
+        else:
+            # The components and tunnels cut the cable in pieces: keep short ones, the
+            # tracer joins them.
+            mask = segment_cable(crop, col, exclude=exclude, max_cables=None,
+                                 min_length_px=min_piece, min_aspect=MIN_PIECE_ASPECT)
         if on_board and col in _DARK_COLORS and isinstance(mask, Failure) and \
                 mask.reason is FailureReason.NO_CABLE:
             # A thin dark cable, blurred, can be lighter than its colour class allows; on the
             # light board it still stands out by contrast.
-            self._by_contrast = True
-            return segment_cable(crop, col, exclude=exclude, max_cables=None,
-                                 min_length_px=min_piece, contrast=True,
-                                 extra_aspect=CONTRAST_EXTRA_ASPECT)
-        return mask
+            return by_contrast()
+        return mask if isinstance(mask, Failure) else _CableMask(mask, False)
 
-    def _cable(self, img: U8Image, cache: _Cache, mask: npt.NDArray[np.bool_] | Failure | None
-               ) -> tuple[list[Centreline], npt.NDArray[np.bool_]] | Failure:
+    def _cable(self, img: U8Image, cache: _Cache, mask: _CableMask | Failure | None
+               ) -> tuple[list[Centreline], _CableMask] | Failure:
         """Segment (unless ``mask`` is given) and trace the cable.
 
         Returns:
@@ -365,7 +378,7 @@ class Detector:
         if isinstance(mask, Failure):
             return mask
         min_len = MIN_PIECE_FRACTION * min(img.shape[0], img.shape[1])
-        paths = trace_mask(mask, params=replace(PHOTO_MASKS, max_gap_px=cache.max_gap_px,
+        paths = trace_mask(mask.mask, params=replace(PHOTO_MASKS, max_gap_px=cache.max_gap_px,
                                                 min_length_px=min_len))
         off = np.array([x0, y0], np.float64)
         return [Centreline(p.points_px + off, None, p.length_px, None, p.confidence)
@@ -443,7 +456,7 @@ class Detector:
             return self._off_board_or(res, img, cache)
         return FrameDetection(layout=cache.layout, cable=res, times_ms=times)
 
-    def _pick(self, img: U8Image, paths: list[Centreline], mask: npt.NDArray[np.bool_],
+    def _pick(self, img: U8Image, paths: list[Centreline], found: _CableMask,
               cache: _Cache) -> Centreline | Failure:
         """Assemble the traced pieces (``detection.assemble``), choose the cable, map to mm.
 
@@ -455,6 +468,7 @@ class Detector:
         pose = layout.pose
         size = (layout.board.width_mm, layout.board.height_mm)
         x0, y0 = cache.masks.roi[0], cache.masks.roi[1]
+        mask = found.mask
         touch = np.argwhere(mask & cache.masks.edge)[:, ::-1] + np.array([x0, y0], np.float64)
         scale = _px_per_mm(pose, size)
         pieces = []
@@ -471,7 +485,7 @@ class Detector:
             pieces.append(Piece(mm, p.confidence, leaves))
         pieces += [Piece(stub, 0.5) for stub in tunnel_stubs(
             img, cache.masks.exclude, cache.masks.roi, layout, self._color,
-            self._by_contrast, [p.mm for p in pieces])]
+            found.by_contrast, [p.mm for p in pieces])]
         tunnels = [c.tunnel.entrances for c in layout.board.components if c.tunnel is not None]
         if self._open is None or self._open[0] is not layout:
             self._open = (layout, open_board(size, [c.outline() for c in layout.board.components]))
