@@ -518,12 +518,10 @@ def _partial(img: npt.NDArray[np.uint8], board: BoardSpec, failure: Failure
     if failure.reason in (FailureReason.BAD_IMAGE, FailureReason.IMAGE_TOO_SMALL,
                           FailureReason.IMAGE_TOO_LARGE, FailureReason.BLANK_IMAGE):
         return None, None
-    quad = find_board_quad(img)
-    if isinstance(quad, Failure):
-        return None, None
     pose = find_board(img, board)
-    if isinstance(pose, Failure):
-        return None, np.asarray(quad, dtype=np.float64)
+    if isinstance(pose, Failure):  # the quad alone, if there is one (searched again only here)
+        quad = find_board_quad(img)
+        return None, None if isinstance(quad, Failure) else np.asarray(quad, dtype=np.float64)
     layout = detect_layout(img, pose, board)
     if isinstance(layout, Failure):
         return Layout(board, pose, {}, tuple(c.id for c in board.components)), None
