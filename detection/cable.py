@@ -75,6 +75,12 @@ _SHADOW_HUG = 0.5
 _BAND_PX = 2
 #: The lit side of a contrast cable is looked for this far (px) beside its dark side.
 _LIT_REACH_PX = 6
+#: A contrast cable's mask is moved towards the light (``_recentre``): the directions tried,
+#: how far (px) its bright pixels are moved to tell the light, and the move as a share of
+#: the mask's half-width (its dark side and shadow make it wider than the cable).
+_RECENTRE_DIRS = 16
+_RECENTRE_PROBE_PX = 3
+_RECENTRE_GAIN = 0.5
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
 
 
@@ -385,6 +391,50 @@ def _drop_shadows(parts: _Parts, lit: BoolArray, exclude: BoolArray) -> None:
             parts.kept[k] = False
 
 
+def _moved(a: BoolArray, dx: int, dy: int) -> BoolArray:
+    """Return the (H, W) bool ``a`` moved by (dx, dy) px, False where nothing moved in."""
+    out = np.zeros_like(a)
+    hgt, wid = a.shape
+    if abs(dx) >= wid or abs(dy) >= hgt:
+        return out
+    out[max(0, dy):hgt + min(0, dy), max(0, dx):wid + min(0, dx)] = \
+        a[max(0, -dy):hgt + min(0, -dy), max(0, -dx):wid + min(0, -dx)]
+    return out
+
+
+def _recentre(mask: BoolArray, bright: BoolArray, dark: BoolArray) -> BoolArray:
+    """Move a contrast cable's (H, W) bool mask towards the light, onto the cable.
+
+    A light cable stands out by its dark side and its cast shadow, both on the side away
+    from the light, and by its highlights (``bright``) on the side towards it: its mask's
+    middle lies off the cable. The light is the direction (of ``_RECENTRE_DIRS``) against
+    which the mask's bright pixels, moved ``_RECENTRE_PROBE_PX``, fall on its most dark ones
+    (at least twice as many as the other way); the mask is moved that way by
+    ``_RECENTRE_GAIN`` of its half-width. Unsure, it is left where it is.
+    """
+    box = _window(mask.view(np.uint8), 0)
+    if box is None:
+        return mask
+    m = np.ascontiguousarray(mask[box])
+    d = dark[box] & m
+    ys, xs = np.nonzero(bright[box] & m)
+    hgt, wid = m.shape
+    scores = []
+    for k in range(_RECENTRE_DIRS):
+        ang = 2 * np.pi * k / _RECENTRE_DIRS
+        yy = ys + round(_RECENTRE_PROBE_PX * np.sin(ang))
+        xx = xs + round(_RECENTRE_PROBE_PX * np.cos(ang))
+        inside = (yy >= 0) & (yy < hgt) & (xx >= 0) & (xx < wid)
+        scores.append(int(np.count_nonzero(d[yy[inside], xx[inside]])))
+    k = int(np.argmax(scores))
+    if scores[k] < max(20, 2 * scores[(k + _RECENTRE_DIRS // 2) % _RECENTRE_DIRS]):
+        return mask
+    dt = cv2.distanceTransform(m.view(np.uint8), cv2.DIST_L2, 3)
+    s = _RECENTRE_GAIN * float(np.percentile(dt[m], 95))
+    ang = 2 * np.pi * k / _RECENTRE_DIRS
+    return _moved(mask, -round(s * np.cos(ang)), -round(s * np.sin(ang)))
+
+
 def segment_cable(
     image_bgr: UInt8Array,
     color: str = "auto",
@@ -458,7 +508,7 @@ def segment_cable(
         # The faint lit side beside the dark one (hysteresis): the cable, not its dark side
         # and shadow, is what the centreline runs down.
         beside = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX) > 0
-        return m | (lit & beside)
+        return _recentre(m | (lit & beside), diff > thr, dark) & ~drop
     hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
     # 1 where the cable may be: and-ed with a class's 0 / 255 mask it gives a 0 / 1 bool one
     allowed = np.logical_not(drop).view(np.uint8)

@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from data.errors import InputError
+from data.render import cable_shadow, draw_cable
 from data.types import Failure, FailureReason
 from detection.cable import (
     CableColor,
@@ -296,3 +297,23 @@ def test_short_contrast_cable_across_the_light_is_kept() -> None:
     assert not isinstance(mask, Failure), mask
     assert (mask & truth).sum() / truth.sum() > 0.7
     assert mask.sum() < 2.5 * truth.sum()
+
+
+def test_contrast_cable_moved_off_its_shadow_onto_the_cable() -> None:
+    # A white cylinder lit from one side at 60 degrees up: its lit top is no brighter than
+    # the board, so the contrast mask is its dark side and cast shadow, off to one side
+    # of the cable; the mask is moved back towards the light (where its highlights are).
+    rng = np.random.default_rng(5)
+    img = np.full((480, 640, 3), 224.0, np.float32) + rng.normal(0, 2, (480, 640, 3))
+    c = curve()
+    radius = np.full(len(c), 5.0)
+    light = np.array([-0.6, -0.8])  # towards the light, image plane
+    cable_shadow(img, c, radius, -7.0 * light, 0.4)
+    draw_cable(img, c, radius, (232, 232, 228), light, np.radians(60.0), rng)
+    photo = np.clip(img, 0, 255).astype(np.uint8)
+    mask = segment_cable(photo, "white", contrast=True)
+    assert not isinstance(mask, Failure), mask
+    paths = trace_mask(mask)
+    assert paths
+    offset = cKDTree(c).query(paths[0].points_px)[0]
+    assert float(np.median(offset)) < 4.0  # 6 px where it is not moved
