@@ -12,9 +12,13 @@ other; otherwise the edge between them is a cable between two crossings, each pa
 own. All arms of a region are paired at once, by the least total bending energy (that of the
 cubic joining two arms, from the turns off each arm's heading onto the chord between the
 anchors and off it into the other arm, the chord expected turned by a bending arm's
-curvature; an arc costs less than an S) plus a width term; an arm may stay
+curvature; an arc costs less than an S) plus a width term, plus the share of that cubic
+off the mask (a cable lies on the mask; two crossings merged into one region leave
+background between them that a wrong pairing cuts across); an arm may stay
 unpaired (a cable ends in the blob, or a T). An edge much wider than the arms around it,
-between two odd regions or from a Y to an end, carries two cables side by side: two lanes.
+between two odd regions or from a Y to an end, carries two cables side by side: two lanes
+(a little wider suffices towards an end beyond the image border, where two cables leaving
+side by side merge; such an end branch is anchored at the border when the region covers it).
 The two ends of one edge (a loop of cable through its own crossing) are never paired with each
 other when the region has other arms, so the loop's cable passes the crossing twice. A shallow
 self-crossing that thinning splits into a *lens* (two 3-way junctions joined by the loop and
@@ -57,8 +61,16 @@ WIDTH_WEIGHT = 4.0
 #: An edge at least this much wider than the arms around it carries two cables side by side.
 SHARED_WIDTH_RATIO = 1.3
 
+#: ... or this much, on an edge from a Y out of the image: the two cables' bands merge
+#: where the replicated border smears them, so the band is no wider than the two.
+BORDER_SHARED_WIDTH_RATIO = 1.15
+
 #: The largest turn (rad) that an arm's curvature may bring to the chord of a pairing.
 MAX_CURVE_TURN = 0.4
+
+#: The cost (rad^2) of a pairing whose joining cubic lies wholly off the mask (a real
+#: cable lies on it); a tenth off costs about a 70 degree turn.
+OFF_MASK_WEIGHT = 16.0
 
 #: Regions with more arms than this are paired greedily instead of exactly.
 MAX_EXACT_ARMS = 10
@@ -147,6 +159,38 @@ def rotate(v: FloatArray, theta: float) -> FloatArray:
 def signed_angle(a: FloatArray, b: FloatArray) -> float:
     """Return the angle turning 2-vector ``a`` onto ``b``, rad, -pi..pi (sign as ``rotate``)."""
     return float(np.arctan2(a[0] * b[1] - a[1] * b[0], float(np.dot(a, b))))
+
+
+def hermite(p0: FloatArray, d0: FloatArray, p1: FloatArray, d1: FloatArray) -> FloatArray:
+    """Return interior points (about 1 px apart) of a cubic from p0 (heading d0) to p1.
+
+    ``d1`` is the heading on arrival at p1. Both endpoints are excluded.
+    """
+    L = float(np.hypot(*(p1 - p0)))
+    n = int(np.ceil(L))
+    if n < 2:
+        return np.zeros((0, 2))
+    t = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
+    h00 = 2 * t**3 - 3 * t**2 + 1
+    h10 = t**3 - 2 * t**2 + t
+    h01 = -2 * t**3 + 3 * t**2
+    h11 = t**3 - t**2
+    out: FloatArray = h00 * p0 + h10 * L * d0 + h01 * p1 + h11 * L * d1
+    return out
+
+
+def off_mask(dt: npt.NDArray[np.float32], a0: FloatArray, h0: FloatArray, a1: FloatArray,
+             h1: FloatArray) -> float:
+    """Return the share (0-1) of the cubic from a0 heading h0 to a1 (heading h1) off the mask.
+
+    ``dt`` is the mask's (H, W) distance transform, 0 on the background.
+    """
+    pts = hermite(a0, h0, a1, h1)
+    if len(pts) == 0:
+        return 0.0
+    r = np.clip(np.rint(pts[:, 0]).astype(np.int64), 0, dt.shape[0] - 1)
+    c = np.clip(np.rint(pts[:, 1]).astype(np.int64), 0, dt.shape[1] - 1)
+    return float(np.mean(dt[r, c] <= 0))
 
 
 def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
@@ -309,6 +353,10 @@ def _cut_arm(g: SkeletonGraph, arm: Arm, centres: FloatArray, radii: FloatArray,
     if len(outside) == 0 or float(s[outside[0]]) >= cap:
         if far_junction or e.u == e.v:
             i = int(np.searchsorted(s, min(cap, total / 3.0)))
+        elif g.at_border(e.end_node(1 - arm[1])):
+            # Where cables leave the image side by side: anchored at the border (the end
+            # node lies beyond it, so some point does).
+            i = int(np.argmax(g.outside(pts)))
         else:
             return None  # an end branch wholly inside the blob: a spur
     else:
@@ -338,8 +386,14 @@ def _curvature(pts: FloatArray, hw: float) -> float:
 
 
 def pair_costs(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
-                cubic: bool = True) -> FloatArray:
-    """Return the (k, k) cost (rad^2) of joining each two of ``k`` arms: bending plus width."""
+               cubic: bool = True, dt: npt.NDArray[np.float32] | None = None) -> FloatArray:
+    """Return the (k, k) cost (rad^2) of joining each two of ``k`` arms: bending plus width.
+
+    With the mask's (H, W) distance transform ``dt``, a joining curve that runs over
+    background costs ``OFF_MASK_WEIGHT`` times the share of it off the mask: a cable lies
+    on the mask. Even a pixel or two off counts: a path a little outside a long merged
+    region is still more often wrong than right.
+    """
     k = len(arms)
     gs = [geoms[a[:2]] for a in arms]
     # An edge two cables share is about twice as wide as either.
@@ -349,19 +403,25 @@ def pair_costs(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
         gi, gj = gs[i], gs[j]
         c = turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir, -gi.curvature,
                       gj.curvature, cubic=cubic)
+        if dt is not None:
+            c += OFF_MASK_WEIGHT * off_mask(dt, gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir)
         cost[i, j] = cost[j, i] = c + width_cost(hws[i], hws[j])
     return cost
 
 
 def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
-          cubic: bool = True) -> tuple[list[tuple[Lane, Lane]], float]:
-    """Pair arms by least total bending plus width cost; return the pairs and a confidence."""
+          cubic: bool = True, dt: npt.NDArray[np.float32] | None = None) -> tuple[
+        list[tuple[Lane, Lane]], float]:
+    """Pair arms by least total bending plus width cost; return the pairs and a confidence.
+
+    ``dt``: the mask's distance transform, for the off-mask cost of ``pair_costs``.
+    """
     k = len(arms)
     forbid = set()
     if k > 2:
         forbid = {frozenset((i, j)) for i, j in itertools.combinations(range(k), 2)
                   if arms[i][0] == arms[j][0]}
-    cost = pair_costs(arms, geoms, double, cubic)
+    cost = pair_costs(arms, geoms, double, cubic, dt)
     if k > MAX_EXACT_ARMS:
         return _greedy(arms, cost, forbid), 0.5
     options = matchings(k, forbid)
@@ -449,7 +509,9 @@ def _shared_edges(g: SkeletonGraph, regions: list[list[int]], internal: set[int]
             continue
         # Towards an end, only a Y: a single cable that thickens to its end (a blob, the
         # border) has a plain crossing or a stub at its other end.
-        if edge_halfwidth(g, e) > SHARED_WIDTH_RATIO * float(np.median(others)) and (
+        ratio = BORDER_SHARED_WIDTH_RATIO if len(ends) == 1 and (
+            g.at_border(e.u) or g.at_border(e.v)) else SHARED_WIDTH_RATIO
+        if edge_halfwidth(g, e) > ratio * float(np.median(others)) and (
                 len(ends) == 2 or _is_y(g, arms_of[ends[0]], eid)):
             out.add(eid)
     return out
@@ -576,10 +638,11 @@ def _resolve_lenses(g: SkeletonGraph, regions: list[list[int]], rad: dict[int, f
 
 
 def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_factor: float,
-            default_hw: float, cubic: bool = True) -> Resolution:
+            default_hw: float, cubic: bool = True, mask_pairing: bool = False) -> Resolution:
     """Find the crossing regions of ``g``, cut them out and pair their arms.
 
-    ``cubic``: pairings cost the joining cubic's bending (:func:`turn_cost`).
+    ``cubic``: pairings cost the joining cubic's bending (:func:`turn_cost`);
+    ``mask_pairing``: and the share of that cubic off the mask (``pair_costs``).
 
     The edges inside regions (and end branches wholly inside one) are removed from ``g``.
     """
@@ -616,7 +679,7 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
         res.regions.append(kept)
         if len(kept) < 2:
             continue
-        pairs, conf = _pair(kept, res.geoms, double, cubic)
+        pairs, conf = _pair(kept, res.geoms, double, cubic, g.dt if mask_pairing else None)
         for a, b in _assign_lanes(pairs, res.geoms, double):
             res.link[a], res.link[b] = b, a
             res.conf[a] = res.conf[b] = conf

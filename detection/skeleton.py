@@ -75,11 +75,14 @@ class SkeletonGraph:
     Attributes:
         nodes, edges: by id.
         dt: (H, W) float32 distance to the background, px, of the mask the graph was built on.
+        frame: (row0, col0, row1, col1) px, the image within a mask padded beyond its border
+            (pixel centres row0..row1 - 1), or None when the mask is the image.
     """
 
     dt: npt.NDArray[np.float32]
     nodes: dict[int, Node] = field(default_factory=dict)
     edges: dict[int, Edge] = field(default_factory=dict)
+    frame: tuple[int, int, int, int] | None = None
     _next_node: int = 0
     _next_edge: int = 0
 
@@ -114,6 +117,20 @@ class SkeletonGraph:
             deg[e.u] += 1
             deg[e.v] += 1
         return deg
+
+    def outside(self, rc: FloatArray) -> npt.NDArray[np.bool_]:
+        """Return which (K, 2) rc points lie beyond the image border (all False with no frame)."""
+        if self.frame is None:
+            return np.zeros(len(rc), np.bool_)
+        r0, c0, r1, c1 = self.frame
+        out: npt.NDArray[np.bool_] = ((rc[:, 0] < r0 - 0.5) | (rc[:, 0] > r1 - 0.5)
+                                      | (rc[:, 1] < c0 - 0.5) | (rc[:, 1] > c1 - 0.5))
+        return out
+
+    def at_border(self, n: int) -> bool:
+        """Return whether node ``n`` is an end beyond the image border (a cable leaving it)."""
+        nd = self.nodes[n]
+        return nd.kind == END and bool(self.outside(nd.rc[None, :])[0])
 
     def halfwidth_along(self, rc: FloatArray) -> npt.NDArray[np.float32]:
         """Return the distance transform at (K, 2) rc points (nearest pixel), px."""
@@ -312,14 +329,17 @@ def _pixel_links(skel: BoolArray) -> tuple[IntArray, IntArray, IntArray]:
     return np.stack([rr, cc], axis=1).astype(np.int64), a, b
 
 
-def build_graph(skel: BoolArray, dt: npt.NDArray[np.float32]) -> SkeletonGraph:
+def build_graph(skel: BoolArray, dt: npt.NDArray[np.float32],
+                frame: tuple[int, int, int, int] | None = None) -> SkeletonGraph:
     """Build the skeleton graph of a (H, W) bool one-pixel-wide skeleton.
+
+    ``frame``: where the image lies in a padded mask (``SkeletonGraph.frame``).
 
     Nodes are end pixels (one neighbour) and clusters of adjacent junction pixels (three or
     more neighbours); edges are the pixel chains between them. A closed ring with no node
     becomes a loop edge on a node of its own.
     """
-    g = SkeletonGraph(dt=dt)
+    g = SkeletonGraph(dt=dt, frame=frame)
     rows, cols = np.nonzero(skel)
     if len(rows) == 0:
         return g
@@ -459,7 +479,10 @@ def _closes_loop(g: SkeletonGraph, n: int, eid: int) -> bool:
 
 
 def _prune_spurs(g: SkeletonGraph, spur_factor: float, default_hw: float) -> bool:
-    """Remove short end branches: shorter than the junction's half width + factor x width."""
+    """Remove short end branches: shorter than the junction's half width + factor x width.
+
+    End branches that leave the image (``SkeletonGraph.at_border``) stay.
+    """
     deg = g.degrees()
     drop: dict[int, list[tuple[int, float]]] = {}
     for eid, e in g.edges.items():
@@ -469,6 +492,8 @@ def _prune_spurs(g: SkeletonGraph, spur_factor: float, default_hw: float) -> boo
                 continue
             if deg[n_j] == 3 and _closes_loop(g, n_j, eid):
                 continue  # a cable's end next to its own crossing: pruning it makes a loop
+            if g.at_border(n_end):
+                continue  # where cables leave the image: two bands side by side merge there
             hw = local_halfwidth(g, n_j, default_hw)
             limit = g.nodes[n_j].halfwidth + spur_factor * 2.0 * hw
             if e.length < limit:
@@ -566,7 +591,8 @@ def simplify(g: SkeletonGraph, *, spur_factor: float, merge_factor: float,
     """Prune spurs and hole bubbles, join chains through 2-way nodes, merge split crossings.
 
     With ``merge`` False, junctions are not contracted (the crossing regions of
-    ``detection.crossings`` group them instead).
+    ``detection.crossings`` group them instead). End branches that leave the image (with a
+    ``SkeletonGraph.frame``) are no spurs.
     """
     hws = [edge_halfwidth(g, e) for e in g.edges.values()]
     default_hw = float(np.median(hws)) if hws else 1.0

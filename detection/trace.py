@@ -23,6 +23,7 @@ from detection.crossings import Lane, resolve
 from detection.crossings import angle as _angle
 from detection.crossings import arclen as _arclen
 from detection.crossings import fit_direction as _fit_direction
+from detection.crossings import hermite as _hermite
 from detection.rings import open_rings
 from detection.skeleton import (
     SkeletonGraph,
@@ -66,6 +67,13 @@ class TraceParams:
         eye_factor: a hole below ``hole_factor`` is still kept when, filled, its centre lies
             this many half widths deep (0: all filled): the eye of a small loop is ringed
             by a whole cable width, a drop-out lies within one cable's band. Photos use 2.
+        border_stubs: an end branch that leaves the image is kept (not a spur, however
+            short), anchored at the border when it lies inside a crossing region, and
+            carries two cables from a Y at a lower width ratio
+            (``crossings.BORDER_SHARED_WIDTH_RATIO``): two cables leaving the image side by
+            side merge into one band there.
+        mask_pairing: a pairing also costs the share of its joining cubic that runs over
+            the background (``crossings.OFF_MASK_WEIGHT``): a cable lies on the mask.
     """
 
     max_gap_px: float = 40.0
@@ -83,6 +91,8 @@ class TraceParams:
     tip_inset_px: int = 1
     cubic_pairing: bool = True
     eye_factor: float = 0.0
+    border_stubs: bool = True
+    mask_pairing: bool = True
 
 
 #: The tracing of colour-threshold masks of photos (the board pipeline, ``trace_image``):
@@ -91,8 +101,10 @@ class TraceParams:
 #: squared turns: the cubic's bending gained one board scene of 200 but lost a loop through
 #: its own crossing (tests/detection/test_pipeline.py), so photos keep what they had. The
 #: eyes of small loops stay open (``eye_factor``): filled, the loop was a blob and was lost.
+#: The off-mask pairing cost (``mask_pairing``) left the board benchmark's sequences as
+#: they were (83.0 %, cable coverage +0.04 %): photos go without it.
 PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
-                          cubic_pairing=False, eye_factor=2.0)
+                          cubic_pairing=False, eye_factor=2.0, mask_pairing=False)
 
 
 @dataclass
@@ -143,7 +155,8 @@ def trace_mask(
                                             hole_factor=p.hole_factor,
                                             smooth_factor=p.smooth_factor,
                                             eye_factor=p.eye_factor)
-    g = build_graph(skel, dt)
+    frame = (pad, pad, pad + h, pad + w) if p.border_stubs and pad > 0 else None
+    g = build_graph(skel, dt, frame)
     simplify(g, spur_factor=p.spur_factor, merge_factor=p.merge_factor, merge=False)
     pieces = _assemble(g, p)
     pieces = _bridge(pieces, g, p)
@@ -162,27 +175,6 @@ def trace_mask(
     return out
 
 
-# --- geometry helpers ------------------------------------------------------------------------
-
-
-def _hermite(p0: FloatArray, d0: FloatArray, p1: FloatArray, d1: FloatArray) -> FloatArray:
-    """Return interior points (about 1 px apart) of a cubic from p0 (heading d0) to p1.
-
-    ``d1`` is the heading on arrival at p1. Both endpoints are excluded.
-    """
-    L = float(np.hypot(*(p1 - p0)))
-    n = int(np.ceil(L))
-    if n < 2:
-        return np.zeros((0, 2))
-    t = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
-    h00 = 2 * t**3 - 3 * t**2 + 1
-    h10 = t**3 - 2 * t**2 + t
-    h01 = -2 * t**3 + 3 * t**2
-    h11 = t**3 - t**2
-    out: FloatArray = h00 * p0 + h10 * L * d0 + h01 * p1 + h11 * L * d1
-    return out
-
-
 # --- path assembly ---------------------------------------------------------------------------
 
 
@@ -191,7 +183,8 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
     hws = [edge_halfwidth(g, e) for e in g.edges.values()]
     default_hw = float(np.median(hws)) if hws else 1.0
     res = resolve(g, trim_factor=p.trim_factor, fit_factor=p.fit_factor,
-                  merge_factor=p.merge_factor, default_hw=default_hw, cubic=p.cubic_pairing)
+                  merge_factor=p.merge_factor, default_hw=default_hw, cubic=p.cubic_pairing,
+                  mask_pairing=p.mask_pairing)
     open_rings(res, cubic=p.cubic_pairing)
     geoms, link, conf_at = res.geoms, res.link, res.conf
 

@@ -639,3 +639,29 @@ def test_a_tip_lying_in_its_own_band_does_not_close_a_ring(width: int, tip_y: fl
     assert abs(p.length_px - length(c)) / length(c) < 0.06
     assert float(np.mean(dist_to(p.points_px, c) <= width / 2)) > 0.97
     assert float(np.mean(dist_to(c, p.points_px) <= width / 2)) > 0.95
+
+
+@pytest.mark.parametrize("width", [20, 30])
+def test_two_cables_leaving_the_image_side_by_side_are_both_traced(width: int) -> None:
+    # Two cables come up from the bottom and leave through the top border touching: their
+    # bands merge at the border into one, whose short stub out of the image is no spur.
+    curves = []
+    for sign in (-1.0, 1.0):
+        y = 479 - 520 * T
+        x = 320 + sign * (width / 2 + 60 * np.clip(y / 400, 0, 1) ** 2)
+        curves.append(np.stack([x, y], axis=1))
+    paths = trace_mask(render(curves, width))
+    assert_one_each(paths, [c[c[:, 1] >= 0] for c in curves], width / 2)
+
+
+@pytest.mark.parametrize("width", [6, 8])
+def test_pairing_keeps_to_the_mask_at_a_hooked_crossing(width: int) -> None:
+    # One cable makes a tight hook just where the other crosses it: by bending alone, the
+    # two bounce off each other (each turns a corner of the crossing), but the curves that
+    # join those arms cut across the background between the hook and the other cable.
+    t = np.linspace(0.0, 4.0, 2000)
+    spec = [[[103, 262], [262, 220], [349, 258], [414, 224], [601, 228]],
+            [[415, 39], [304, 217], [314, 226], [269, 308], [154, 466]]]
+    curves = [CubicSpline(np.arange(5), np.array(p, np.float64), axis=0)(t) for p in spec]
+    paths = trace_mask(render(curves, width))
+    assert_one_each(paths, curves, width / 2)
