@@ -166,6 +166,7 @@ class CableSim:
         self._build_space()
         self._build_board()
         self._build_cable(resample_polyline(p, n))
+        self._unwind()  # angles from atan2: a cable heading along -x has +pi next to -pi
         self.steps_total = 0
         self.resolve(range(n))
         self._flag_threaded(range(n))
@@ -335,6 +336,23 @@ class CableSim:
             if self.steps_total % _FLAG_PERIOD == 0 and self.tunnels:
                 self._update_tunnel_flags()
 
+    def _unwind(self, indices: Sequence[int] | None = None) -> None:
+        """Turn segments by whole turns so that neighbours differ by at most half a turn.
+
+        A rotary spring acts on the raw difference of its bodies' angles: a cable end swung
+        round its joint while carried (through a fold) would keep a whole turn wound in its
+        spring, and on release fold back 30-40 mm to unwind it. The bend is the wrapped angle.
+        ``indices``: a contiguous run of segments (and its two neighbours); default all.
+        """
+        lo, hi = (0, self.n_segments - 1) if indices is None else (
+            max(0, min(indices) - 1), min(self.n_segments - 1, max(indices) + 1))
+        prev = self.bodies[lo].angle
+        for body in self.bodies[lo + 1:hi + 1]:
+            turns = round((body.angle - prev) / math.tau)
+            if turns:
+                body.angle -= turns * math.tau
+            prev = body.angle
+
     # --- tunnels ---------------------------------------------------------------------------
 
     def under_tunnel(self) -> dict[str, tuple[int, ...]]:
@@ -397,6 +415,7 @@ class CableSim:
     def settle(self, max_steps: int | None = None) -> tuple[int, bool]:
         """Step until no segment moves faster than ``settle_speed_mm_s``; return (steps, ok)."""
         cap = self.params.settle_max_steps if max_steps is None else max_steps
+        self._unwind()
         steps = 0
         while steps < cap:
             self.step(5)
@@ -598,6 +617,8 @@ class CableSim:
                     grip_body.velocity = _xy(direction * v)
                     self.step()
                     travelled += v * dt
+                    if lifted and self.steps_total % _FLAG_PERIOD == 0:
+                        self._unwind(lifted)  # the swinging, lifted part
                     released += self._release_strained(holds, strained)
             leg_start = leg_end
         grip_body.velocity = (0.0, 0.0)
@@ -610,6 +631,7 @@ class CableSim:
         resolved = self.resolve(lifted)
         self._set_lifted(lifted, False)
         self._flag_threaded(lifted)
+        self._unwind()
         self.step(10)
         error = float(np.hypot(*(np.asarray(body.local_to_world(_xy(anchor))) - target)))
         self.space.remove(grip, grip_body)

@@ -20,7 +20,7 @@ from data.sim_curated import (
     design_tunnels,
     goal_problems,
 )
-from data.sim_geometry import polyline_length
+from data.sim_geometry import polyline_length, resample_polyline
 from data.sim_random import random_cable_state
 
 
@@ -65,6 +65,26 @@ def test_pick_place_reaches_the_place_and_keeps_length() -> None:
     assert np.hypot(*(seg_mid - (120.0, 200.0))) < 8.0
     sim.pick_place((350.0, 100.0), (300.0, 250.0))
     assert abs(sim.length_mm() - length0) < 0.02 * length0
+
+
+def test_a_segment_turned_a_whole_turn_is_the_same_cable() -> None:
+    # A carried end swung round its joint (through a fold) has turned a whole turn against
+    # its neighbour: the same pose, and the cable must lie still (a spring acting on the
+    # raw angle difference folded it back 20 mm; in a run, a placed end 35 mm back).
+    sim = CableSim(_board(), STRAIGHT)
+    before = sim.path_mm()
+    sim.bodies[0].angle += 2 * np.pi
+    sim.bodies[17].angle -= 4 * np.pi
+    sim.settle()
+    assert np.abs(sim.path_mm() - before).max() < 2.0
+
+
+def test_a_cable_heading_along_minus_x_lies_still_when_created() -> None:
+    # Its segments' angles (from atan2) are +pi and -pi by turns: a whole turn apart.
+    x = np.linspace(350.0, 50.0, 31)
+    path = np.stack([x, 100.0 + 0.5 * (-1.0) ** np.arange(31)], axis=1)
+    sim = CableSim(_board(), path)
+    assert np.abs(sim.path_mm() - resample_polyline(path, sim.n_segments)).max() < 2.0
 
 
 def test_same_seed_gives_bit_identical_paths() -> None:
