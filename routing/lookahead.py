@@ -147,22 +147,26 @@ def next_paper_move(plan: Plan, current: Encoding,
     return moves[0]
 
 
-#: A threading move leads the cable end this far (mm) along the tunnel's axis before the
-#: mouth it goes in by, and lays it this far beyond the other mouth (the carried, lifted
-#: stretch is 30 mm long: the cable behind it is then drawn into the tunnel).
-THREAD_LEAD_MM = 15.0
+#: A threading move leads the cable end one of these distances (mm) along the tunnel's axis
+#: before the mouth it goes in by (one candidate each), and lays it this far beyond the other
+#: mouth. Only the 30 mm next to the grasp are lifted: the cable dragged behind cuts the
+#: corner and, led in from the side, meets the tunnel's wall; a longer lead first draws it
+#: onto the axis (a cable coming from the side: 15 mm fails, 50 mm threads).
+THREAD_LEADS_MM = (15.0, 50.0, 80.0)
 THREAD_BEYOND_MM = 45.0
 #: The gripper takes a free end this far (mm) from its tip.
 END_GRASP_MM = 5.0
 
 
-def thread_move(graph: RegionGraph, plan: Plan, current: Encoding) -> Move | None:
+def thread_move(graph: RegionGraph, plan: Plan, current: Encoding,
+                lead_mm: float = THREAD_LEADS_MM[0]) -> Move | None:
     """Return a move threading a free end through the first goal tunnel the cable misses.
 
     The paper's tunnel edit: the end with fewer goal elements between it and the tunnel is
-    taken, led to the mouth facing the rest of the goal, along the tunnel's axis through it,
-    and laid beyond the other mouth (the following plans put the freed elements back).
-    None when the cable already runs through every tunnel of the goal.
+    taken, led to the point ``lead_mm`` before the mouth facing the rest of the goal on the
+    tunnel's axis, along the axis through the tunnel, and laid beyond the other mouth (the
+    following plans put the freed elements back). None when the cable already runs through
+    every tunnel of the goal.
     """
     goal = plan.goal[::-1] if plan.reversed else plan.goal
     have = {graph.tunnel(v).component_id for v in plan.current if graph.is_tunnel(v)}
@@ -179,7 +183,7 @@ def thread_move(graph: RegionGraph, plan: Plan, current: Encoding) -> Move | Non
         else:  # the last end: in by a's mouth, out by b's
             pick, into, out = _point(path, length - END_GRASP_MM), pa, pb
         u = (out - into) / max(float(np.hypot(*(out - into))), 1e-9)
-        via = into - u * THREAD_LEAD_MM
+        via = into - u * lead_mm
         place = out + u * THREAD_BEYOND_MM
         return Move(pick, (float(place[0]), float(place[1])), (), "thread", "multi",
                     ((float(via[0]), float(via[1])),))
@@ -379,8 +383,9 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     :func:`correspondence_moves` without holds.
     """
     cands = paper_moves(plan, current)[1:PLAN_CANDIDATES]
-    thread = thread_move(graph, plan, current)
-    cands += [thread] if thread is not None else []
+    for lead in THREAD_LEADS_MM:
+        thread = thread_move(graph, plan, current, lead)
+        cands += [thread] if thread is not None else []
     cands += multi_moves(graph, plan, current, goal)
     cands += lay_moves(plan, current, goal)
     cands += [m for m in correspondence_moves(plan, current, goal) if not m.holds_mm]

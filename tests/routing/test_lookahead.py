@@ -12,6 +12,7 @@ from data.types import RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.lookahead import (
+    THREAD_LEADS_MM,
     Move,
     arc_position,
     choose_move,
@@ -209,6 +210,35 @@ def test_thread_move_leads_a_free_end_through_the_missing_tunnel() -> None:
     sim.pick_place(m.pick_mm, m.place_mm, via_mm=list(m.via_mm))
     assert sim.threaded_tunnels() == ("C01",)
     assert thread_move(g, plan(g, goal, goal), goal) is None  # nothing left to thread
+
+
+def test_a_cable_coming_from_the_side_is_threaded_with_a_longer_lead() -> None:
+    # Only the grasped 30 mm are lifted: led to 15 mm before the mouth, the cable dragged
+    # behind meets the clip's wall; led from 50 mm out on the axis, it follows into the
+    # tunnel. The model sees it and the move reaches the goal in one action.
+    clip = {"id": "C01", "kind": "clip",
+            "shape": {"rect": {"center": [100, 100], "size": [40, 12], "angle_deg": 0}},
+            "tunnel": {"entrances": [[80, 100], [120, 100]]}}
+    g = build_graph(board_from_dict({"name": "t", "width_mm": 300, "height_mm": 200,
+                                     "components": [clip]}))
+    start = resample_path(np.array([[280.0, 20.0], [150.0, 40.0]]), 40)
+    goal = encode_path(g, resample_path(np.array([[290.0, 100.0], [20.0, 100.0]]), 40))
+    cur = encode_path(g, CableSim(g.board, start, seed=0).path_mm())
+    p = plan(g, cur, goal)
+    threaded = {}
+    for lead in THREAD_LEADS_MM[:2]:
+        m = thread_move(g, p, cur, lead)
+        assert m is not None
+        sim = CableSim(g.board, start, seed=0)
+        sim.pick_place(m.pick_mm, m.place_mm, via_mm=list(m.via_mm))
+        threaded[lead] = sim.threaded_tunnels()
+    assert threaded == {15.0: (), 50.0: ("C01",)}
+    choice = choose_move(g, p, cur, goal, predict=PhysicsPredictor(g.board))
+    assert choice is not None
+    assert choice.move.label == "thread"
+    sim = CableSim(g.board, start, seed=0)
+    sim.pick_place(choice.move.pick_mm, choice.move.place_mm, via_mm=list(choice.move.via_mm))
+    assert plan(g, encode_path(g, sim.path_mm()), goal).done
 
 
 def test_a_move_in_the_tabu_of_a_state_is_not_chosen_again() -> None:
