@@ -557,6 +557,13 @@ def _lens_arm(g: SkeletonGraph, arm: Arm, centre: FloatArray, radius: float,
                    halfwidth=hw)
 
 
+def _is_stub(g: SkeletonGraph, eid: int) -> bool:
+    """Return whether edge ``eid`` is an end branch no longer than its width."""
+    e = g.edges[eid]
+    ends = g.nodes[e.u].kind == END or g.nodes[e.v].kind == END
+    return ends and e.length <= 2.0 * edge_halfwidth(g, e)
+
+
 def _side_at(g: SkeletonGraph, eid: int, n: int) -> int:
     """Return the side (0 at ``u``, 1 at ``v``) of edge ``eid`` that ends at node ``n``."""
     return 0 if g.edges[eid].u == n else 1
@@ -576,7 +583,8 @@ def _resolve_lenses(g: SkeletonGraph, regions: list[list[int]], rad: dict[int, f
     lens: it comes in at one junction, runs the shared stretch ``s``, goes round the loop
     ``l`` back and along ``s`` again, and leaves at the other junction. ``s`` gets two lanes;
     of the two edges, ``s`` is the one the other three arms join most smoothly. A lens of
-    thin edges is a hole in the cable and is left to the regions. The two junctions may be
+    edges thinner than the outer arms (a tip's short blob of a stub not counted) is a hole in
+    the cable and is left to the regions. The two junctions may be
     two regions of one node each, or one region of the two (its inner edge is then kept).
     Links, geometry and lanes are written to ``res``.
 
@@ -606,7 +614,10 @@ def _resolve_lenses(g: SkeletonGraph, regions: list[list[int]], rad: dict[int, f
         if o0 is None or o1 is None or o0[0] == o1[0] or o0[0] in skip or o1[0] in skip:
             continue
         hw_in = min(edge_halfwidth(g, g.edges[i]) for i in eids)
-        hw_out = max(edge_halfwidth(g, g.edges[o[0]]) for o in (o0, o1))
+        # A tip just past the crossing is a blob no longer than it is wide: its width says
+        # nothing of the cable's.
+        body = [o for o in (o0, o1) if not _is_stub(g, o[0])] or [o0, o1]
+        hw_out = max(edge_halfwidth(g, g.edges[o[0]]) for o in body)
         if hw_in < LENS_WIDTH_RATIO * hw_out:
             continue
         geom: dict[Arm, ArmGeom] = {}

@@ -665,3 +665,20 @@ def test_pairing_keeps_to_the_mask_at_a_hooked_crossing(width: int) -> None:
     curves = [CubicSpline(np.arange(5), np.array(p, np.float64), axis=0)(t) for p in spec]
     paths = trace_mask(render(curves, width))
     assert_one_each(paths, curves, width / 2)
+
+
+@pytest.mark.parametrize(("width", "exit_deg", "photo"), [(8, 40.0, False), (8, 40.0, True),
+                                                          (10, 60.0, True)])
+def test_a_blob_tip_just_past_the_own_crossing_is_reached(width: int, exit_deg: float,
+                                                         photo: bool) -> None:
+    # The cable ends in a blob two widths after crossing itself: the blob's short, wide
+    # stub is no measure of the cable's width, so the crossing is still a lens and the
+    # path runs round the loop and on along the shared stretch to the tip.
+    c = ring_loop(2.5 * width, exit_deg, 2.0 * width)
+    m = render([c], width)
+    cv2.circle(m, (round(c[-1][0]), round(c[-1][1])), round(0.7 * width), 255, -1)
+    paths = trace_mask(m, params=PHOTO_MASKS if photo else None)
+    assert len(paths) == 1, [p.length_px for p in paths]
+    tip_d = min(float(np.hypot(*(e - c[-1]))) for e in (paths[0].points_px[0],
+                                                         paths[0].points_px[-1]))
+    assert tip_d < width
