@@ -2,8 +2,8 @@
 
 ``image`` checks frames, ``board`` finds the board's quadrilateral, ``layout`` detects its
 rectangular and elliptical components, ``cable`` segments the cable, ``skeleton``,
-``crossings`` and ``trace`` order its skeleton into centrelines, and ``pipeline`` runs them
-per frame (:class:`Detector`).
+``crossings`` (with the bending costs of ``bending``) and ``trace`` order its skeleton into
+centrelines, and ``pipeline`` runs them per frame (:class:`Detector`).
 """
 
 from detection.board import find_board

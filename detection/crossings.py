@@ -35,6 +35,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from detection.bending import (
+    arclen,
+    fit_direction,
+    off_mask,
+    signed_angle,
+    turn_cost,
+    unit,
+    width_cost,
+)
 from detection.skeleton import END, JUNCTION, SkeletonGraph, edge_halfwidth, oriented
 
 FloatArray = npt.NDArray[np.float64]
@@ -55,18 +64,12 @@ LOOP_UNPAIRED_COST = 4.0
 #: A lens whose edges are at least this share of its outer arms' width is a cable's loop.
 LENS_WIDTH_RATIO = 0.75
 
-#: The weight of the squared log width ratio of two arms in their pairing cost.
-WIDTH_WEIGHT = 4.0
-
 #: An edge at least this much wider than the arms around it carries two cables side by side.
 SHARED_WIDTH_RATIO = 1.3
 
 #: ... or this much, on an edge from a Y out of the image: the two cables' bands merge
 #: where the replicated border smears them, so the band is no wider than the two.
 BORDER_SHARED_WIDTH_RATIO = 1.15
-
-#: The largest turn (rad) that an arm's curvature may bring to the chord of a pairing.
-MAX_CURVE_TURN = 0.4
 
 #: The cost (rad^2) of a pairing whose joining cubic lies wholly off the mask (a real
 #: cable lies on it); a tenth off costs about a 70 degree turn.
@@ -118,113 +121,6 @@ class Resolution:
     lanes: dict[int, int]
     sided: set[int]
     regions: list[list[Lane]] = field(default_factory=list)
-
-
-def arclen(rc: FloatArray) -> FloatArray:
-    """Return the cumulative arc length (K,) of (K, 2) points, px, from 0."""
-    if len(rc) < 2:
-        return np.zeros(len(rc))
-    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rc, axis=0).T))])
-
-
-def unit(v: FloatArray) -> FloatArray:
-    """Return ``v`` scaled to length 1 (zeros when it is about zero)."""
-    n = float(np.hypot(v[0], v[1]))
-    return v / n if n > 1e-9 else np.zeros(2)
-
-
-def angle(a: FloatArray, b: FloatArray) -> float:
-    """Return the angle between two 2-vectors, rad, 0..pi."""
-    return float(np.arccos(np.clip(float(np.dot(unit(a), unit(b))), -1.0, 1.0)))
-
-
-def fit_direction(pts: FloatArray) -> FloatArray:
-    """Return the unit direction of (K, 2) points ordered away from an end, pointing away."""
-    if len(pts) < 2:
-        return np.zeros(2)
-    c = pts - pts.mean(axis=0)
-    _, _, vt = np.linalg.svd(c, full_matrices=False)
-    d = vt[0]
-    if float(np.dot(pts[-1] - pts[0], d)) < 0:
-        d = -d
-    return np.asarray(d, np.float64)
-
-
-def rotate(v: FloatArray, theta: float) -> FloatArray:
-    """Return the 2-vector ``v`` turned by ``theta`` rad (from its first axis to its second)."""
-    c, s = float(np.cos(theta)), float(np.sin(theta))
-    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
-
-
-def signed_angle(a: FloatArray, b: FloatArray) -> float:
-    """Return the angle turning 2-vector ``a`` onto ``b``, rad, -pi..pi (sign as ``rotate``)."""
-    return float(np.arctan2(a[0] * b[1] - a[1] * b[0], float(np.dot(a, b))))
-
-
-def hermite(p0: FloatArray, d0: FloatArray, p1: FloatArray, d1: FloatArray) -> FloatArray:
-    """Return interior points (about 1 px apart) of a cubic from p0 (heading d0) to p1.
-
-    ``d1`` is the heading on arrival at p1. Both endpoints are excluded.
-    """
-    L = float(np.hypot(*(p1 - p0)))
-    n = int(np.ceil(L))
-    if n < 2:
-        return np.zeros((0, 2))
-    t = np.linspace(0.0, 1.0, n + 1)[1:-1, None]
-    h00 = 2 * t**3 - 3 * t**2 + 1
-    h10 = t**3 - 2 * t**2 + t
-    h01 = -2 * t**3 + 3 * t**2
-    h11 = t**3 - t**2
-    out: FloatArray = h00 * p0 + h10 * L * d0 + h01 * p1 + h11 * L * d1
-    return out
-
-
-def off_mask(dt: npt.NDArray[np.float32], a0: FloatArray, h0: FloatArray, a1: FloatArray,
-             h1: FloatArray) -> float:
-    """Return the share (0-1) of the cubic from a0 heading h0 to a1 (heading h1) off the mask.
-
-    ``dt`` is the mask's (H, W) distance transform, 0 on the background.
-    """
-    pts = hermite(a0, h0, a1, h1)
-    if len(pts) == 0:
-        return 0.0
-    r = np.clip(np.rint(pts[:, 0]).astype(np.int64), 0, dt.shape[0] - 1)
-    c = np.clip(np.rint(pts[:, 1]).astype(np.int64), 0, dt.shape[1] - 1)
-    return float(np.mean(dt[r, c] <= 0))
-
-
-def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
-              k0: float = 0.0, k1: float = 0.0, *, cubic: bool = True) -> float:
-    """Return the bending (rad^2) of going from a0 heading h0 to a1, arriving heading h1.
-
-    With ``a`` the signed turn from h0 onto the chord and ``b`` from the chord into h1, the
-    cubic that joins the two bends by ``a^2 - a b + b^2`` (times 4 / chord length): an arc
-    (both turns one way) costs a third of an S with the same turns, so a cable curving
-    through a crowded region is not swapped for an S through a neighbour's arm. With the
-    signed curvatures ``k0`` and ``k1`` (1/px, in the direction of travel) of the cable
-    before a0 and after a1, a cable that keeps bending expects the chord turned by half its
-    turn along it (an arc's chord), up to ``MAX_CURVE_TURN`` at either end. ``cubic=False``:
-    the sum of the squared turns, ``a^2 + b^2`` (an arc and an S cost the same).
-    """
-    chord = a1 - a0
-    length = float(np.hypot(*chord))
-    if length < 1.0:
-        return angle(h0, h1) ** 2
-    t0 = float(np.clip(0.5 * k0 * length, -MAX_CURVE_TURN, MAX_CURVE_TURN))
-    t1 = float(np.clip(0.5 * k1 * length, -MAX_CURVE_TURN, MAX_CURVE_TURN))
-    a = signed_angle(rotate(h0, t0), chord)
-    b = signed_angle(chord, rotate(h1, -t1))
-    return a * a - a * b + b * b if cubic else a * a + b * b
-
-
-def width_cost(hw_a: float, hw_b: float) -> float:
-    """Return the cost (rad^2) of joining arms of half widths ``hw_a`` and ``hw_b`` (px).
-
-    A cable's width is nearly constant: a 30 % difference costs about a 30 degree turn.
-    """
-    if hw_a <= 0 or hw_b <= 0:
-        return 0.0
-    return WIDTH_WEIGHT * float(np.log(hw_a / hw_b)) ** 2
 
 
 def matchings(k: int, forbid: set[frozenset[int]]) -> list[list[tuple[int, int]]]:

@@ -19,11 +19,11 @@ import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
 
 from data.types import Centreline
+from detection.bending import angle as _angle
+from detection.bending import arclen as _arclen
+from detection.bending import fit_direction as _fit_direction
+from detection.bending import hermite as _hermite
 from detection.crossings import Lane, resolve
-from detection.crossings import angle as _angle
-from detection.crossings import arclen as _arclen
-from detection.crossings import fit_direction as _fit_direction
-from detection.crossings import hermite as _hermite
 from detection.rings import open_rings
 from detection.skeleton import (
     SkeletonGraph,
@@ -63,7 +63,7 @@ class TraceParams:
         tip_inset_px: a path extended to a cable's tip stops this many pixels inside the
             mask's edge (the last pixel of an unsmoothed mask is its ragged boundary).
         cubic_pairing: arms are paired by the joining cubic's bending (an arc costs less
-            than an S, ``crossings.turn_cost``); False: by the sum of squared turns.
+            than an S, ``bending.turn_cost``); False: by the sum of squared turns.
         eye_factor: a hole below ``hole_factor`` is still kept when, filled, its centre lies
             this many half widths deep (0: all filled): the eye of a small loop is ringed
             by a whole cable width, a drop-out lies within one cable's band. Photos use 2.

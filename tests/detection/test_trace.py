@@ -10,7 +10,7 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
-from detection.crossings import turn_cost
+from detection.bending import turn_cost
 from detection.skeleton import build_graph, clean_mask, skeletonise
 from detection.trace import PHOTO_MASKS, trace_mask
 
