@@ -447,6 +447,7 @@ def segment_cable(
     extra_aspect: float | None = None,
     contrast: bool = False,
     count_paths: bool = True,
+    recentre: bool = True,
 ) -> BoolArray | Failure:
     """Return the (H, W) bool mask of the cable of a colour in a (H, W, 3) uint8 BGR image.
 
@@ -508,7 +509,8 @@ def segment_cable(
         # The faint lit side beside the dark one (hysteresis): the cable, not its dark side
         # and shadow, is what the centreline runs down.
         beside = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX) > 0
-        return _recentre(m | (lit & beside), diff > thr, dark) & ~drop
+        m = m | (lit & beside)
+        return _recentre(m, diff > thr, dark) & ~drop if recentre else m
     hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
     # 1 where the cable may be: and-ed with a class's 0 / 255 mask it gives a 0 / 1 bool one
     allowed = np.logical_not(drop).view(np.uint8)

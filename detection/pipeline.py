@@ -232,6 +232,12 @@ class Detector:
             x0, y0, x1, y1 = roi
             ignore = np.zeros(shape, np.bool_)
             ignore[y0:y1, x0:x1] = mask.mask
+            if mask.by_contrast:
+                # moved onto the cable: its shadow is no component either (it pulled a
+                # peg's fit 3 mm off)
+                found = self._segment(img, roi, first.exclude, recentre=False)
+                if not isinstance(found, Failure):
+                    ignore[y0:y1, x0:x1] |= found.mask
         shapes, score = detect_components(img, pose, self.size_mm, ignore=ignore)
         if self.board is None:
             layout: Layout | Failure = layout_free_from_shapes(shapes, pose, self.size_mm)
@@ -327,7 +333,7 @@ class Detector:
 
     def _segment(self, img: U8Image, roi: tuple[int, int, int, int],
                  exclude: npt.NDArray[np.bool_], color: str | None = None, *,
-                 on_board: bool = True) -> _CableMask | Failure:
+                 on_board: bool = True, recentre: bool = True) -> _CableMask | Failure:
         """Return the cable mask of the search window, or a Failure.
 
         Args:
@@ -335,6 +341,8 @@ class Detector:
             on_board: the window is the board (white and grey are told by contrast to it,
                 black too when its colour class finds no cable); False for the table around
                 it (by colour class, strict shape filters).
+            recentre: a contrast mask is moved off the cable's shadow onto the cable
+                (``segment_cable``); False: it is left where it is found (cable and shadow).
         """
         x0, y0, x1, y1 = roi
         crop = img[y0:y1, x0:x1]  # a view: OpenCV takes strided rows, no copy needed
@@ -346,7 +354,7 @@ class Detector:
             # (between components, a curled end) when not stubby.
             m = segment_cable(crop, col, exclude=exclude, max_cables=None,
                               min_length_px=min_piece, contrast=True,
-                              extra_aspect=CONTRAST_EXTRA_ASPECT)
+                              extra_aspect=CONTRAST_EXTRA_ASPECT, recentre=recentre)
             return m if isinstance(m, Failure) else _CableMask(m, True)
 
         if col in _CONTRAST_COLORS and on_board:

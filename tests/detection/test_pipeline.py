@@ -292,3 +292,24 @@ def test_a_cable_on_the_table_reaching_onto_the_board_is_found(board: BoardSpec,
     inside = ends[np.argmax(ends[:, 0])]
     assert np.hypot(*(inside - (35.0, 86.0))) < 3.0
     assert encode_path(graph, res.cable.points_mm).sequence in (truth, truth[::-1])
+
+
+def test_a_white_cables_shadow_does_not_pull_a_peg_off(board: BoardSpec) -> None:
+    # A white cable's mask is moved off its shadow onto the cable for tracing; the layout
+    # must still leave that shadow out: beside peg P14 it pulled the peg's fit 3.4 mm off.
+    rng = np.random.default_rng(2026)
+    for _ in range(12):
+        scene = render_scene(board, rng)
+    assert scene.color == "white"
+    det = Detector(board, color="white")
+    assert isinstance(det.detect(scene.image), FrameDetection)
+    assert det.detections is not None
+    pose, shapes = det.detections
+    # each detected centre through the estimated pose to px, then the true camera to mm
+    px = pose.mm_to_px(np.array([s.center_mm for s in shapes]))
+    q = np.concatenate([px, np.ones((len(px), 1))], axis=1) @ np.linalg.inv(
+        scene.camera.H_mm_to_px).T
+    true_mm = q[:, :2] / q[:, 2:]
+    for comp in board.components:
+        nearest = float(np.min(np.hypot(*(true_mm - comp.shape.center).T)))
+        assert nearest < 1.5, (comp.id, nearest)
