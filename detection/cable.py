@@ -471,6 +471,8 @@ def segment_cable(
         contrast: segment by contrast to the background, not by colour.
         count_paths: with ``max_cables``, also trace the mask and count the long paths (a
             second 10-20 ms); False checks the colour classes only.
+        recentre: with ``contrast``, move the mask (the cable's dark side and shadow) towards
+            the light, onto the cable (``_recentre``); False leaves it where it is found.
 
     Returns:
         The mask, or a Failure: NO_CABLE when nothing cable-like is there, AMBIGUOUS_CABLE.

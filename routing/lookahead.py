@@ -378,7 +378,8 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
                     goal: Encoding) -> list[Move]:
     """Return the alternatives to the plan's next action.
 
-    Plan actions 2 to ``PLAN_CANDIDATES`` (with reachable holds), :func:`thread_move`, the
+    Plan actions 2 to ``PLAN_CANDIDATES`` (with reachable holds), :func:`thread_move` with
+    each lead of ``THREAD_LEADS_MM``, the
     end drags and stretch moves of :func:`multi_moves`, :func:`lay_moves`, and
     :func:`correspondence_moves` without holds.
     """
