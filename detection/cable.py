@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from data.errors import InputError
 from data.types import Centreline, Failure, FailureReason
-from detection.shadows import component_shadows
+from detection.shadows import component_shadows, shifted
 from detection.trace import PHOTO_MASKS, trace_mask
 
 BoolArray = npt.NDArray[np.bool_]
@@ -391,17 +391,6 @@ def _drop_shadows(parts: _Parts, lit: BoolArray, exclude: BoolArray) -> None:
             parts.kept[k] = False
 
 
-def _moved(a: BoolArray, dx: int, dy: int) -> BoolArray:
-    """Return the (H, W) bool ``a`` moved by (dx, dy) px, False where nothing moved in."""
-    out = np.zeros_like(a)
-    hgt, wid = a.shape
-    if abs(dx) >= wid or abs(dy) >= hgt:
-        return out
-    out[max(0, dy):hgt + min(0, dy), max(0, dx):wid + min(0, dx)] = \
-        a[max(0, -dy):hgt + min(0, -dy), max(0, -dx):wid + min(0, -dx)]
-    return out
-
-
 def _recentre(mask: BoolArray, bright: BoolArray, dark: BoolArray) -> BoolArray:
     """Move a contrast cable's (H, W) bool mask towards the light, onto the cable.
 
@@ -432,7 +421,7 @@ def _recentre(mask: BoolArray, bright: BoolArray, dark: BoolArray) -> BoolArray:
     dt = cv2.distanceTransform(m.view(np.uint8), cv2.DIST_L2, 3)
     s = _RECENTRE_GAIN * float(np.percentile(dt[m], 95))
     ang = 2 * np.pi * k / _RECENTRE_DIRS
-    return _moved(mask, -round(s * np.cos(ang)), -round(s * np.sin(ang)))
+    return shifted(mask, -round(s * np.cos(ang)), -round(s * np.sin(ang)))
 
 
 def segment_cable(

@@ -7,9 +7,13 @@ component. :func:`component_shadows` finds them from the components' footprints 
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 import cv2
 import numpy as np
 import numpy.typing as npt
+
+_T = TypeVar("_T", bound=np.generic)
 
 BoolArray = npt.NDArray[np.bool_]
 
@@ -25,8 +29,8 @@ _SHADOW_SIDES = 3.0
 _SHADOW_REACH = 0.04
 
 
-def _shift(a: npt.NDArray[np.int32], dx: int, dy: int) -> npt.NDArray[np.int32]:
-    """Return ``a`` moved by (dx, dy) px, zero where nothing moved in."""
+def shifted(a: npt.NDArray[_T], dx: int, dy: int) -> npt.NDArray[_T]:
+    """Return the (H, W) ``a`` moved by (dx, dy) px, zero (False) where nothing moved in."""
     out = np.zeros_like(a)
     hgt, wid = a.shape
     if abs(dx) >= wid or abs(dy) >= hgt:
@@ -61,7 +65,7 @@ def component_shadows(dark: BoolArray, exclude: BoolArray) -> BoolArray:
     for k in range(_SHADOW_DIRS):
         ang = 2 * np.pi * k / _SHADOW_DIRS
         far = _far_rim(comp, float(np.cos(ang)), float(np.sin(ang)))
-        moved = _shift(far, round(_SHADOW_PROBE_PX * np.cos(ang)),
+        moved = shifted(far, round(_SHADOW_PROBE_PX * np.cos(ang)),
                        round(_SHADOW_PROBE_PX * np.sin(ang)))
         at = (moved > 0) & free
         fracs.append(float(dk[at].mean()) if at.any() else 0.0)
@@ -79,7 +83,7 @@ def component_shadows(dark: BoolArray, exclude: BoolArray) -> BoolArray:
     reach = max(1, round(_SHADOW_REACH * min(dark.shape) / 2))
     for t in range(1, reach + 1):
         dx, dy = round(t * ux), round(t * uy)
-        rim = _shift(far, dx, dy)
+        rim = shifted(far, dx, dy)
         at = (rim > 0) & free
         seen = np.bincount(rim[at], minlength=n)
         hit = np.bincount(rim[at], weights=dk[at], minlength=n)
@@ -87,7 +91,7 @@ def component_shadows(dark: BoolArray, exclude: BoolArray) -> BoolArray:
         alive &= (seen == 0) | (hit >= _SHADOW_DARK * seen)
         if not alive.any():
             break
-        out |= alive[_shift(comp, dx, dy)]
+        out |= alive[shifted(comp, dx, dy)]
     out &= free
     big = np.repeat(np.repeat(out, 2, axis=0), 2, axis=1)[:dark.shape[0], :dark.shape[1]]
     full = none.copy()
@@ -98,5 +102,5 @@ def component_shadows(dark: BoolArray, exclude: BoolArray) -> BoolArray:
 def _far_rim(comp: npt.NDArray[np.int32], ux: float, uy: float) -> npt.NDArray[np.int32]:
     """Return the labels of the components' pixels whose next pixel along (ux, uy) is not
     theirs (the rim facing that way), 0 elsewhere."""
-    nxt = _shift(comp, -round(ux * 1.5), -round(uy * 1.5))
+    nxt = shifted(comp, -round(ux * 1.5), -round(uy * 1.5))
     return np.where(nxt != comp, comp, 0).astype(np.int32)

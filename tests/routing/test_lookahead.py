@@ -190,12 +190,17 @@ def test_geometric_lookahead_chooses_a_move_that_works_in_the_simulator() -> Non
     assert plan(g, encode_path(g, sim.path_mm()), goal).cost < p.cost
 
 
-def test_thread_move_leads_a_free_end_through_the_missing_tunnel() -> None:
+def _clip_graph(width_mm: float) -> RegionGraph:
+    """Return a board with one clip at (100, 100), its tunnel along x (mouths at 80, 120)."""
     clip = {"id": "C01", "kind": "clip",
             "shape": {"rect": {"center": [100, 100], "size": [40, 12], "angle_deg": 0}},
             "tunnel": {"entrances": [[80, 100], [120, 100]]}}
-    g = build_graph(board_from_dict({"name": "t", "width_mm": 200, "height_mm": 200,
-                                     "components": [clip]}))
+    return build_graph(board_from_dict({"name": "t", "width_mm": width_mm, "height_mm": 200,
+                                        "components": [clip]}))
+
+
+def test_thread_move_leads_a_free_end_through_the_missing_tunnel() -> None:
+    g = _clip_graph(200.0)
     sim = CableSim(g.board, _line(150.0, 190.0, 120.0), seed=0)  # ends above the clip
     cur = encode_path(g, sim.path_mm())
     goal = encode_path(g, _line(100.0, 190.0, 20.0))  # through the clip
@@ -216,11 +221,7 @@ def test_a_cable_coming_from_the_side_is_threaded_with_a_longer_lead() -> None:
     # Only the grasped 30 mm are lifted: led to 15 mm before the mouth, the cable dragged
     # behind meets the clip's wall; led from 50 mm out on the axis, it follows into the
     # tunnel. The model sees it and the move reaches the goal in one action.
-    clip = {"id": "C01", "kind": "clip",
-            "shape": {"rect": {"center": [100, 100], "size": [40, 12], "angle_deg": 0}},
-            "tunnel": {"entrances": [[80, 100], [120, 100]]}}
-    g = build_graph(board_from_dict({"name": "t", "width_mm": 300, "height_mm": 200,
-                                     "components": [clip]}))
+    g = _clip_graph(300.0)
     start = resample_path(np.array([[280.0, 20.0], [150.0, 40.0]]), 40)
     goal = encode_path(g, resample_path(np.array([[290.0, 100.0], [20.0, 100.0]]), 40))
     cur = encode_path(g, CableSim(g.board, start, seed=0).path_mm())
