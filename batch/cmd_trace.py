@@ -25,22 +25,41 @@ def register(subparsers: Any) -> None:  # argparse's _SubParsersAction is privat
         description="Trace every cable centreline in an image; prints paths longest first.")
     p.add_argument("image", type=Path, help="a photo, or a binary mask with --mask")
     p.add_argument("--mask", action="store_true",
-                   help="the image is a mask: its nonzero (bright) pixels are cable")
+                   help="the image is a mask (binary, grey, label map or colour instances; "
+                        "bright or nonzero is cable, the minority class if it covers most)")
     p.add_argument("--color", default="auto",
                    help="cable colour for photos: auto, a name (red, blue, ...) or #rrggbb")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=run)
 
 
+#: A mask whose brightest value is below this is a label map (0/1, or instance ids 1, 2, ...):
+#: every nonzero pixel is cable. Above it, a grey mask (anti-aliased or JPEG-compressed):
+#: cable is brighter than half the brightest value.
+LABEL_MAP_MAX = 64
+
+
 def read_mask(path: Path) -> npt.NDArray[np.bool_]:
-    """Read an image file as a (H, W) bool mask: bright (or, for 0/1 files, nonzero) is cable.
+    """Read an image file as a (H, W) bool mask of cable pixels.
+
+    Accepted: binary and grey masks (bright is cable; anti-aliased or JPEG edges are cut at
+    half the brightest value), 0/1 masks and instance label maps (nonzero is cable), colour
+    instance masks (any channel lit is cable), 8 or 16 bits, and masks with an alpha channel
+    (the alpha is the mask when it varies). Cables are thin: when the selected pixels cover
+    more than half the image, the mask is taken as drawn dark on light and inverted.
 
     Raises:
         InputError: when the file cannot be read as an image.
     """
-    img = _decode(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)
+    img = _decode(path, cv2.IMREAD_UNCHANGED)
+    if img.ndim == 3:
+        alpha = img[:, :, 3] if img.shape[2] == 4 else None
+        img = alpha if alpha is not None and alpha.min() != alpha.max() else \
+            img[:, :, :3].max(axis=2)
     top = float(img.max()) if img.size else 0.0
-    mask: npt.NDArray[np.bool_] = img > 0 if top <= 1 else img > top / 2
+    mask: npt.NDArray[np.bool_] = img > 0 if top < LABEL_MAP_MAX else img > top / 2
+    if 2 * np.count_nonzero(mask) > mask.size:
+        mask = ~mask
     return mask
 
 

@@ -67,6 +67,44 @@ def test_mask_json_lists_paths_longest_first(
     assert lengths[0] > lengths[1]
 
 
+def _two_cables(values: tuple[object, object], shape: tuple[int, ...],
+                dtype: type = np.uint8, background: object = 0) -> npt.NDArray[np.generic]:
+    """Draw two crossing cables 14 px wide, each in its own value, on ``background``."""
+    img = np.full(shape, background, dtype)
+    a = np.stack([60 + 520 * T, 240 + 120 * np.sin(6 * T)], axis=1)
+    b = np.stack([320 + 100 * np.sin(5 * T), 30 + 420 * T], axis=1)
+    for c, v in zip((a, b), values, strict=True):
+        cv2.polylines(img, [np.round(c).astype(np.int32)], False, v, 14)
+    return img
+
+
+MASK_ENCODINGS = {
+    "binary": ("mask.png", _two_cables((255, 255), (480, 640))),
+    "zero-one": ("mask.png", _two_cables((1, 1), (480, 640))),
+    "label map": ("mask.png", _two_cables((1, 2), (480, 640))),
+    "16 bit": ("mask.png", _two_cables((65535, 65535), (480, 640), np.uint16)),
+    "colour instances": ("mask.png", _two_cables(((0, 0, 255), (255, 0, 0)), (480, 640, 3))),
+    "jpeg": ("mask.jpg", _two_cables((255, 255), (480, 640))),
+    "dark on light": ("mask.png", _two_cables((0, 0), (480, 640), background=255)),
+    "alpha": ("mask.png", _two_cables(((255, 255, 255, 255),) * 2, (480, 640, 4),
+                                      background=(255, 255, 255, 0))),
+}
+
+
+@pytest.mark.parametrize("encoding", list(MASK_ENCODINGS))
+def test_mask_encodings_give_both_cables(
+        encoding: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    name, img = MASK_ENCODINGS[encoding]
+    path = tmp_path / name
+    assert cv2.imwrite(str(path), img)
+    assert main(["trace", str(path), "--mask", "--json"]) == 0
+    lengths = [p["length_px"] for p in json.loads(capsys.readouterr().out)["paths"]]
+    # the two drawn cables (717 and 547 px along their centrelines), each one path
+    assert len(lengths) == 2
+    assert lengths[0] == pytest.approx(717, abs=15)
+    assert lengths[1] == pytest.approx(547, abs=15)
+
+
 def test_photo_text_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     img = np.full((480, 640, 3), (150, 160, 170), np.uint8)
     cv2.polylines(img, [np.round(loop()).astype(np.int32)], False, (40, 40, 210), 9)
