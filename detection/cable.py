@@ -89,6 +89,7 @@ class _Candidate:
     cls: CableColor | tuple[int, int, int]
     mask: BoolArray
     score: float  # estimated length of the cable-like components, px
+    share: float  # the cable-like components' share of the class's pixels
 
 
 def parse_color(color: str) -> CableColor | tuple[int, int, int] | None:
@@ -245,6 +246,7 @@ def _clean(mask: BoolArray, min_area_px: int) -> _Parts:
 def _cable_like(
     parts: _Parts, min_length_px: float, min_aspect: float, max_width_px: float,
     extra_aspect: float | None = None, joint_outline: bool = False,
+    extra_length_px: float | None = None,
 ) -> tuple[BoolArray, float]:
     """Keep the elongated components of a mask; return them and their estimated total length.
 
@@ -259,9 +261,10 @@ def _cable_like(
     hollow nor narrow enough alone (a board with holes is neither by far).
 
     Once a cable-like component is found, any other component at most ``_EXTRA_WIDTH`` times
-    as wide as the longest one, at least ``min_length_px`` long and with length / width at
-    least ``extra_aspect`` (default ``min_aspect``) is kept too, whatever its outline: a
-    curled end beyond a tunnel (a hook, a spiral) is thin but neither hollow nor straight.
+    as wide as the longest one, at least ``extra_length_px`` (default ``min_length_px``) long
+    and with length / width at least ``extra_aspect`` (default ``min_aspect``) is kept too,
+    whatever its outline: a curled end beyond a tunnel (a hook, a spiral) is thin but neither
+    hollow nor straight.
     """
     n = len(parts.kept)
     keep = np.zeros(n, np.bool_)
@@ -295,7 +298,8 @@ def _cable_like(
         ref = widths[int(np.argmax(np.where(keep, lengths, -1.0)))]
         lo_aspect = min_aspect if extra_aspect is None else extra_aspect
         keep |= parts.kept & (widths <= min(max_width_px, _EXTRA_WIDTH * ref)) & \
-            (lengths >= min_length_px) & (lengths >= lo_aspect * widths)
+            (lengths >= (min_length_px if extra_length_px is None else extra_length_px)) & \
+            (lengths >= lo_aspect * widths)
     return parts.mask(keep), float(lengths[keep].sum())
 
 
@@ -502,40 +506,20 @@ def segment_cable(
         beside = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX) > 0
         m = m | (lit & beside)
         return _recentre(m, diff > thr, dark) & ~drop if recentre else m
-    hsv = np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
+    hsv = _hsv(img)
     # 1 where the cable may be: and-ed with a class's 0 / 255 mask it gives a 0 / 1 bool one
     allowed = np.logical_not(drop).view(np.uint8)
-
-    classes: list[CableColor | tuple[int, int, int]]
-    classes = list(CableColor) if target is None else [target]
-    cands = []
-    for cls in classes:
-        raw = cv2.bitwise_and(_class_mask(hsv, cls, False), allowed).view(np.bool_)
-        m, score = _cable_like(_clean(raw, min_area), min_len, min_aspect, max_width,
+    cands = _colour_candidates(hsv, allowed, target, min_area, min_len, min_aspect, max_width,
                                extra_aspect)
-        if score > 0:
-            cands.append(_Candidate(cls, m, score))
     if not cands:
         what = "any colour" if target is None else repr(color)
         return Failure(FailureReason.NO_CABLE, f"no cable-like region of {what}")
-    # Grey is where shadows and component edges fall: it is the cable only when no colour
-    # comes within half its score, and it never makes another colour's cable ambiguous.
-    cands.sort(key=lambda c: -c.score * (0.5 if c.cls is CableColor.GREY else 1.0))
     best = cands[0]
     rivals = [c for c in cands[1:] if c.cls is not CableColor.GREY]
     if max_cables == 1 and rivals and rivals[0].score >= 0.5 * best.score:
         return Failure(FailureReason.AMBIGUOUS_CABLE,
                        f"two cable-like colours: {_name(best.cls)} and {_name(rivals[0].cls)}")
-    mask = best.mask
-    if best.cls not in (CableColor.WHITE, CableColor.GREY):  # the board is of those
-        # Hysteresis in the strict mask's bounding box grown by _GROW_MARGIN_PX only: the
-        # loose window's pieces are kept where they touch it (a few px beyond it at most).
-        win = _window(mask.view(np.uint8), _GROW_MARGIN_PX)
-        if win is not None:
-            loose = _clean(cv2.bitwise_and(_class_mask(hsv[win], best.cls, True),
-                                           allowed[win]).view(np.bool_), min_area).mask()
-            mask = mask.copy()
-            mask[win] = _grow(mask[win], loose)
+    mask = _with_loose(hsv, allowed, best.cls, best.mask, min_area)
     if max_cables is not None and count_paths:
         # A gap (the cable under a component) is likelier than a second cable: bridge wide.
         paths = trace_mask(mask, params=replace(PHOTO_MASKS,
@@ -549,6 +533,52 @@ def segment_cable(
     return mask
 
 
+def _hsv(img: UInt8Array) -> UInt8Array:
+    """Return the (H, W, 3) uint8 HSV of a BGR image, median-blurred (sensor noise) first."""
+    return np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
+
+
+def _colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
+                       target: CableColor | tuple[int, int, int] | None, min_area: int,
+                       min_len: float, min_aspect: float, max_width: float,
+                       extra_aspect: float | None) -> list[_Candidate]:
+    """Return the colour classes with cable-like pixels (``target`` only, if given), best first.
+
+    Grey is where shadows and component edges fall: it ranks at half its score, so it is the
+    cable only when no colour comes within half of it.
+    """
+    classes = list(CableColor) if target is None else [target]
+    cands = []
+    for cls in classes:
+        raw = cv2.bitwise_and(_class_mask(hsv, cls, False), allowed).view(np.bool_)
+        m, score = _cable_like(_clean(raw, min_area), min_len, min_aspect, max_width,
+                               extra_aspect)
+        if score > 0:
+            cands.append(_Candidate(cls, m, score,
+                                    int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(raw)))))
+    cands.sort(key=lambda c: -c.score * (0.5 if c.cls is CableColor.GREY else 1.0))
+    return cands
+
+
+def _with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int, int, int],
+                mask: BoolArray, min_area: int) -> BoolArray:
+    """Return a class's mask grown by its loose window (shaded, glossy stretches).
+
+    The loose pieces are kept where they touch the strict mask, looked for in its bounding
+    box grown by ``_GROW_MARGIN_PX`` only. White and grey are not grown: the board is of those.
+    """
+    if cls in (CableColor.WHITE, CableColor.GREY):
+        return mask
+    win = _window(mask.view(np.uint8), _GROW_MARGIN_PX)
+    if win is None:
+        return mask
+    loose = _clean(cv2.bitwise_and(_class_mask(hsv[win], cls, True),
+                                   allowed[win]).view(np.bool_), min_area).mask()
+    mask = mask.copy()
+    mask[win] = _grow(mask[win], loose)
+    return mask
+
+
 def _name(cls: CableColor | tuple[int, int, int]) -> str:
     if isinstance(cls, CableColor):
         return cls.value
@@ -556,12 +586,102 @@ def _name(cls: CableColor | tuple[int, int, int]) -> str:
     return f"#{r:02x}{g:02x}{b:02x}"
 
 
-def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
-    """Segment the cables of a colour in a BGR photo and trace them, longest first.
+#: ``trace_image`` with ``auto`` traces every colour class whose cable-like pixels come to
+#: this share of the best one's (several cables of different colours in one photo).
+AUTO_SHARE = 0.25
+#: ... and keeps each class's pieces at least this many times as long as wide.
+_PIECE_ASPECT = 2.0
+#: ... of the classes (and the standing-out pixels) at least this share cable-shaped.
+_MIN_SHARE = 0.5
+#: ... and in at most this many pieces (wood grain's streaks are cable-shaped too).
+_MAX_PIECES = 20
 
-    Returns an empty list when no cable is found.
+
+def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
+    """Segment the cables in a BGR photo and trace them, longest first.
+
+    A named colour traces the cables of that colour. ``auto`` traces each cable-like colour
+    class on its own (a crossing of two colours is then no crossing for the tracer) and,
+    when no colour class is cable-like (a cable of the table's colour, say orange on wood),
+    the pixels that stand out of the background (``contrast_mask``). Returns an empty list
+    when no cable is found.
     """
-    mask = segment_cable(image_bgr, color, max_cables=None)
-    if isinstance(mask, Failure):
-        return []
-    return trace_mask(mask, params=PHOTO_MASKS)
+    img = np.asarray(image_bgr)
+    if parse_color(color) is not None:
+        mask = segment_cable(img, color, max_cables=None)
+        masks = [] if isinstance(mask, Failure) else [mask]
+    else:
+        masks = _auto_masks(img)
+    paths = [p for m in masks for p in trace_mask(m, params=PHOTO_MASKS)]
+    return sorted(paths, key=lambda p: -p.length_px)
+
+
+def _auto_masks(img: UInt8Array) -> list[BoolArray]:
+    """Return one mask per cable-like colour class of a photo, and one of the other cables.
+
+    The last holds the cable-like pixels that stand out of the background
+    (``standout_mask``) away from the colour classes' cables: a cable of the table's own hue
+    (orange on wood: the class takes in the table) or of no class.
+    """
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        msg = f"image must be (H, W, 3) uint8 BGR, got shape {img.shape!r} dtype {img.dtype!s}"
+        raise InputError(msg)
+    hgt, wid = img.shape[:2]
+    min_area = max(15, int(2e-5 * hgt * wid))
+    min_len, max_width = 0.1 * min(hgt, wid), 0.08 * min(hgt, wid)
+    hsv = _hsv(img)
+    allowed = np.ones((hgt, wid), np.uint8)
+    cands = _colour_candidates(hsv, allowed, None, min_area, min_len, 6.0, max_width, None)
+    # A class whose pixels are mostly not cable-shaped, or in many pieces, is a texture's
+    cands = [c for c in cands if c.share >= _MIN_SHARE and _pieces(c.mask) <= _MAX_PIECES]
+    colours = [c for c in cands if c.cls is not CableColor.GREY] or cands[:1]
+    out = []
+    for c in colours:
+        if c.score < AUTO_SHARE * colours[0].score:
+            continue
+        # A cable's stretch between two cables crossing over it is a short piece of its
+        # own: once the class is a cable's, its pieces as wide and at least
+        # ``_PIECE_ASPECT`` times as long are kept.
+        raw = cv2.bitwise_and(_class_mask(hsv, c.cls, False), allowed).view(np.bool_)
+        m, _ = _cable_like(_clean(raw, min_area), min_len, 6.0, max_width, _PIECE_ASPECT,
+                           extra_length_px=0.0)
+        grown = _with_loose(hsv, allowed, c.cls, m, min_area)
+        # a loose class that takes in as much again is the table's colour, not shading
+        out.append(grown if np.count_nonzero(grown) <= 2 * np.count_nonzero(m) else m)
+    rest = standout_mask(img)
+    if out:
+        # the found cables' pixels, their anti-aliased rims and cast shadows
+        found = np.logical_or.reduce(out).view(np.uint8)
+        rest &= ~(cv2.dilate(found, _SQUARE3, iterations=_LIT_REACH_PX) > 0)
+    m, score = _cable_like(_clean(rest, min_area), min_len, 6.0, max_width)
+    share = int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(rest)))
+    return [*out, m] if score > 0 and share >= _MIN_SHARE and _pieces(m) <= _MAX_PIECES \
+        else out
+
+
+def _pieces(mask: BoolArray) -> int:
+    """Return the number of 8-connected components of a (H, W) bool mask."""
+    return int(cv2.connectedComponents(mask.view(np.uint8), connectivity=8)[0]) - 1
+
+
+def standout_mask(image_bgr: UInt8Array, *, cell_px: int = 4,
+                  min_distance: float = 20.0) -> BoolArray:
+    """Return the (H, W) bool pixels of a BGR photo whose colour stands out of the background.
+
+    The background is the CIELAB image median-filtered at 1 / ``cell_px`` scale over a
+    window of 15 % of the image's smaller side (much wider than a cable, so cables crossing
+    in it do not become the background); a pixel is kept when its Lab distance to it passes
+    Otsu's threshold of those distances and ``min_distance``.
+    """
+    hgt, wid = image_bgr.shape[:2]
+    lab = cv2.cvtColor(cv2.medianBlur(image_bgr, 3), cv2.COLOR_BGR2LAB)
+    small = cv2.resize(lab, (max(1, wid // cell_px), max(1, hgt // cell_px)),
+                       interpolation=cv2.INTER_AREA)
+    k = max(3, int(0.15 * min(hgt, wid) / cell_px) | 1)
+    bg = cv2.resize(cv2.medianBlur(small, min(k, 255)), (wid, hgt),
+                    interpolation=cv2.INTER_LINEAR)
+    dist = np.linalg.norm(lab.astype(np.float32) - bg.astype(np.float32), axis=2)
+    d8 = np.clip(dist, 0, 255).astype(np.uint8)
+    otsu, _ = cv2.threshold(d8, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    out: BoolArray = d8 > max(otsu, min_distance)
+    return out
