@@ -680,7 +680,8 @@ def standout_mask(image_bgr: UInt8Array, *, cell_px: int = 4,
     k = max(3, int(0.15 * min(hgt, wid) / cell_px) | 1)
     bg = cv2.resize(cv2.medianBlur(small, min(k, 255)), (wid, hgt),
                     interpolation=cv2.INTER_LINEAR)
-    dist = np.linalg.norm(lab.astype(np.float32) - bg.astype(np.float32), axis=2)
+    diff = cv2.absdiff(lab, bg).astype(np.float32)
+    dist = cv2.sqrt(cv2.transform(diff * diff, np.ones((1, 3), np.float32)))
     d8 = np.clip(dist, 0, 255).astype(np.uint8)
     otsu, _ = cv2.threshold(d8, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
     out: BoolArray = d8 > max(otsu, min_distance)
