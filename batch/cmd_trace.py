@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -17,13 +18,18 @@ from data.types import Centreline
 from detection.cable import parse_color, trace_image
 from detection.trace import trace_mask
 
+#: Exit status when some of several images could not be read (as ``batch run``'s).
+EXIT_SOME_FAILED = 3
+
 
 def register(subparsers: Any) -> None:  # argparse's _SubParsersAction is private
     """Add the ``trace`` subcommand."""
     p = subparsers.add_parser(
         "trace", help="trace cable centrelines in a photo or a binary mask",
         description="Trace every cable centreline in an image; prints paths longest first.")
-    p.add_argument("image", type=Path, help="a photo, or a binary mask with --mask")
+    p.add_argument("image", type=Path, nargs="+",
+                   help="photos, or masks with --mask; with several, --json prints one "
+                        "document per line, each with its \"image\"")
     p.add_argument("--mask", action="store_true",
                    help="the image is a mask (binary, grey, label map or colour instances; "
                         "bright or nonzero is cable, the minority class if it covers most)")
@@ -103,24 +109,48 @@ def to_json(paths: list[Centreline], time_ms: float) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Trace the image named in ``args``, print the paths; return the exit status."""
+    """Trace the images named in ``args``, print their paths; return the exit status.
+
+    One image that cannot be read is an error (exit 2); among several it gets an error line
+    (and with ``--json`` a document ``{"image": ..., "error": ...}``), the rest are traced,
+    and the exit status is 3.
+    """
     if not args.mask:
         parse_color(args.color)  # a bad colour is an error before any work
-    if args.mask:
-        mask = read_mask(args.image)
+    many = len(args.image) > 1
+    failed = 0
+    for image in args.image:
+        try:
+            paths, ms = _trace(image, args.mask, args.color)
+        except InputError as err:
+            if not many:
+                raise
+            failed += 1
+            print(f"batch trace: error: {err}", file=sys.stderr)
+            if args.json:
+                print(json.dumps({"image": str(image), "error": str(err)}))
+            continue
+        if args.json:
+            doc = to_json(paths, ms)
+            print(json.dumps({"image": str(image), **doc} if many else doc))
+            continue
+        print(f"{image}: {len(paths)} path(s) in {ms:.1f} ms")
+        for i, p in enumerate(paths, 1):
+            (x0, y0), (x1, y1) = p.points_px[0], p.points_px[-1]
+            print(f"  {i}: length {p.length_px:.1f} px, {len(p.points_px)} points, "
+                  f"confidence {p.confidence:.2f}, "
+                  f"from ({x0:.1f}, {y0:.1f}) to ({x1:.1f}, {y1:.1f})")
+    return EXIT_SOME_FAILED if failed else 0
+
+
+def _trace(image: Path, mask: bool, color: str) -> tuple[list[Centreline], float]:
+    """Return one image's paths and the time (ms) tracing them took, decoding aside."""
+    if mask:
+        m = read_mask(image)
         t0 = time.perf_counter()
-        paths = trace_mask(mask)
+        paths = trace_mask(m)
     else:
-        img = read_photo(args.image)
+        img = read_photo(image)
         t0 = time.perf_counter()
-        paths = trace_image(img, args.color)
-    ms = (time.perf_counter() - t0) * 1e3
-    if args.json:
-        print(json.dumps(to_json(paths, ms)))
-        return 0
-    print(f"{args.image}: {len(paths)} path(s) in {ms:.1f} ms")
-    for i, p in enumerate(paths, 1):
-        (x0, y0), (x1, y1) = p.points_px[0], p.points_px[-1]
-        print(f"  {i}: length {p.length_px:.1f} px, {len(p.points_px)} points, "
-              f"confidence {p.confidence:.2f}, from ({x0:.1f}, {y0:.1f}) to ({x1:.1f}, {y1:.1f})")
-    return 0
+        paths = trace_image(img, color)
+    return paths, (time.perf_counter() - t0) * 1e3

@@ -105,6 +105,25 @@ def test_mask_encodings_give_both_cables(
     assert lengths[1] == pytest.approx(547, abs=15)
 
 
+def test_several_images_one_json_line_each_and_a_bad_one_does_not_stop_them(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    one = mask_file(tmp_path, [loop()])
+    two = write(tmp_path / "two.png", _two_cables((255, 255), (480, 640)))
+    bad = tmp_path / "bad.png"
+    bad.write_text("not an image")
+    assert main(["trace", str(one), str(bad), str(two), "--mask", "--json"]) == 3
+    captured = capsys.readouterr()
+    docs = [json.loads(line) for line in captured.out.splitlines()]
+    assert [d["image"] for d in docs] == [str(one), str(bad), str(two)]
+    assert [len(d.get("paths", [])) for d in docs] == [1, 0, 2]
+    assert repr(str(bad)) in docs[1]["error"]
+    assert repr(str(bad)) in captured.err
+    assert main(["trace", str(one), str(two), "--mask"]) == 0
+    text = capsys.readouterr().out
+    assert f"{one}: 1 path(s)" in text
+    assert f"{two}: 2 path(s)" in text
+
+
 def test_photo_text_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     img = np.full((480, 640, 3), (150, 160, 170), np.uint8)
     cv2.polylines(img, [np.round(loop()).astype(np.int32)], False, (40, 40, 210), 9)
