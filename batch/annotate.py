@@ -37,7 +37,7 @@ from data.synth import project_ellipse
 from data.types import Failure, FailureReason, FrameDetection, Layout
 from detection.board import find_board, find_board_quad
 from detection.layout import detect_layout
-from detection.pipeline import Detector
+from detection.pipeline import Detector, scale_layout, scale_pose, work_frame
 from routing.encode import encode_path
 from routing.graph import build_graph
 
@@ -518,14 +518,15 @@ def _partial(img: npt.NDArray[np.uint8], board: BoardSpec, failure: Failure
     if failure.reason in (FailureReason.BAD_IMAGE, FailureReason.IMAGE_TOO_SMALL,
                           FailureReason.IMAGE_TOO_LARGE, FailureReason.BLANK_IMAGE):
         return None, None
-    pose = find_board(img, board)
+    work, s = work_frame(img)  # as the detector sees it; the results in the frame's pixels
+    pose = find_board(work, board)
     if isinstance(pose, Failure):  # the quad alone, if there is one (searched again only here)
-        quad = find_board_quad(img)
-        return None, None if isinstance(quad, Failure) else np.asarray(quad, dtype=np.float64)
-    layout = detect_layout(img, pose, board)
+        quad = find_board_quad(work)
+        return None, None if isinstance(quad, Failure) else np.asarray(quad, np.float64) * s
+    layout = detect_layout(work, pose, board)
     if isinstance(layout, Failure):
-        return Layout(board, pose, {}, tuple(c.id for c in board.components)), None
-    return layout, None
+        return Layout(board, scale_pose(pose, s), {}, tuple(c.id for c in board.components)), None
+    return scale_layout(layout, s), None
 
 
 def detect_frames(inputs: list[str], board: BoardSpec, color: str = "auto"

@@ -147,6 +147,40 @@ def _ms(t0: int) -> float:
     return (time.perf_counter_ns() - t0) / 1e6
 
 
+#: Frames are detected at most this large (longest side, px): the scale the stages' pixel
+#: parameters were set at. A larger frame (a phone's 4000 x 3000 photo) is shrunk to it and
+#: the results are given in its own pixels; at three times this size the board's sides
+#: were not found in half the rendered frames.
+WORK_SIDE_PX = 1280
+
+
+def work_frame(img: U8Image) -> tuple[U8Image, float]:
+    """Return a (H, W, 3) uint8 frame at the working size, and its pixels' size in the frame's.
+
+    Frames whose longest side is at most ``WORK_SIDE_PX`` are returned as they are (scale 1).
+    """
+    h, w = img.shape[:2]
+    if max(h, w) <= WORK_SIDE_PX:
+        return img, 1.0
+    k = WORK_SIDE_PX / max(h, w)
+    small = np.asarray(cv2.resize(img, (round(w * k), round(h * k)),
+                                  interpolation=cv2.INTER_AREA), np.uint8)
+    return small, w / small.shape[1]
+
+
+def scale_pose(pose: BoardPose, s: float) -> BoardPose:
+    """Return the pose in pixels ``s`` times as large (``work_frame``'s scale back)."""
+    if s == 1.0:
+        return pose
+    return BoardPose(corners_px=pose.corners_px * s,
+                     H_mm_to_px=np.diag([s, s, 1.0]) @ pose.H_mm_to_px)
+
+
+def scale_layout(layout: Layout, s: float) -> Layout:
+    """Return the layout with its pose in pixels ``s`` times as large."""
+    return layout if s == 1.0 else replace(layout, pose=scale_pose(layout.pose, s))
+
+
 class Detector:
     """Detect the board, its layout and the cable in frames of one board.
 
@@ -183,13 +217,15 @@ class Detector:
         self._ambiguous: Failure | None = None
         #: where a cable would be seen on the board (``assemble.open_board``), per layout
         self._open: tuple[Layout, shapely.Geometry] | None = None
+        #: the last frame's pixel size in working pixels (``work_frame``)
+        self._scale = 1.0
 
     @property
     def detections(self) -> tuple[BoardPose, tuple[DetectedShape, ...]] | None:
         """Return the raw component detections of the cached layout and the pose they are
         in (board frame mm under that pose), or None before the first layout."""
         c = self._cache
-        return None if c is None else (c.shapes_pose, c.shapes)
+        return None if c is None else (scale_pose(c.shapes_pose, self._scale), c.shapes)
 
     # --- stages ---------------------------------------------------------------------------
 
@@ -419,14 +455,27 @@ class Detector:
             The detection, with the cable's ``points_mm`` in the board frame and per-stage
             ``times_ms`` ("check", "board", "layout", "cable", "path", "total"), or a Failure
             (bad image, NO_BOARD, LAYOUT_MISMATCH, NO_CABLE, AMBIGUOUS_CABLE,
-            CABLE_OFF_BOARD).
+            CABLE_OFF_BOARD). A frame larger than ``WORK_SIDE_PX`` is detected shrunk to it;
+            the pixels returned are the frame's own.
         """
         times: dict[str, float] = {}
         t_all = t = time.perf_counter_ns()
         img = check_image(image)
-        times["check"] = _ms(t)
         if isinstance(img, Failure):
             return img
+        img, s = work_frame(img)
+        self._scale = s
+        times["check"] = _ms(t)
+        res = self._detect(img, times, t_all)
+        if isinstance(res, Failure) or s == 1.0:
+            return res
+        c = res.cable
+        cable = replace(c, points_px=c.points_px * s, length_px=c.length_px * s)
+        return replace(res, layout=scale_layout(res.layout, s), cable=cable)
+
+    def _detect(self, img: U8Image, times: dict[str, float],
+                t_all: int) -> FrameDetection | Failure:
+        """Run :meth:`detect`'s stages on a checked frame at the working size."""
         t = time.perf_counter_ns()
         tracked = None if self._cache is None else \
             track_board_quad(img, self._cache.corners_px, STABLE_PX)

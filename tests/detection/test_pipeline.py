@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import cv2
 import numpy as np
 import pytest
 import shapely
@@ -57,6 +58,32 @@ def test_cable_on_the_true_centreline(board: BoardSpec, scenes: list[Scene]) -> 
                               shapely.points(cable.points_mm[on]))
         assert float(np.median(dm)) < 1.5
         assert res.layout.missing == ()
+
+
+def test_a_large_frame_is_detected_at_the_working_size_in_its_own_pixels(
+        board: BoardSpec, scenes: list[Scene]) -> None:
+    # A 3840 x 2160 frame (the rendered scene enlarged 3x): at full size the board's sides
+    # were not found (NO_BOARD); shrunk to the working size it is the 1280 x 720 result,
+    # in the large frame's pixels.
+    graph = build_graph(board)
+    for scene in scenes:
+        big = cv2.resize(scene.image, None, fx=3, fy=3, interpolation=cv2.INTER_CUBIC)
+        small = Detector(board, color=scene.color).detect(scene.image)
+        det = Detector(board, color=scene.color)
+        res = det.detect(big)
+        assert isinstance(small, FrameDetection)
+        assert isinstance(res, FrameDetection), res
+        assert np.abs(res.layout.pose.corners_px - 3 * small.layout.pose.corners_px).max() < 2
+        d = shapely.distance(shapely.LineString(3 * scene.path_px),
+                             shapely.points(res.cable.points_px))
+        assert float(np.mean(d)) < 6.0
+        assert res.cable.length_px == pytest.approx(3 * small.cable.length_px, rel=0.02)
+        pose = res.layout.pose
+        assert np.allclose(pose.px_to_mm(res.cable.points_px), res.cable.points_mm, atol=1e-6)
+        assert encode_path(graph, res.cable.points_mm).sequence == \
+            encode_path(graph, small.cable.points_mm).sequence
+        assert det.detections is not None
+        assert np.allclose(det.detections[0].corners_px, pose.corners_px, atol=3)
 
 
 def test_layout_is_cached_while_the_board_is_still(board: BoardSpec, scenes: list[Scene]) -> None:
