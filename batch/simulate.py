@@ -22,7 +22,8 @@ import numpy as np
 import numpy.typing as npt
 
 from data.board import BoardSpec, load_board
-from data.sim import CableSim, SimulationError
+from data.errors import SimulationError
+from data.sim import CableSim
 from data.sim_curated import curated_goals
 from data.sim_random import random_cable_state
 from data.types import Encoding, Plan, RegionGraph

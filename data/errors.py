@@ -33,3 +33,7 @@ class ScriptError(CableRoutingError):
 
 class OutputError(CableRoutingError):
     """An output file or directory cannot be written."""
+
+
+class SimulationError(CableRoutingError, ValueError):
+    """A simulator input is invalid (too short a cable, a bad point); the message names it."""

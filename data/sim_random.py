@@ -9,8 +9,10 @@ import numpy.typing as npt
 import shapely
 
 from data.board import BoardSpec, shape_geometry
-from data.sim import CableSim, SimParams, SimulationError
+from data.errors import SimulationError
+from data.sim import CableSim
 from data.sim_geometry import tunnel_geometry, tunnel_runs
+from data.sim_types import SimParams
 
 FloatArray = npt.NDArray[np.float64]
 

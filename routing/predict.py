@@ -22,8 +22,9 @@ import numpy as np
 import numpy.typing as npt
 
 from data.board import BoardSpec, Circle, Rect, shape_outline
-from data.sim import CableSim, SimParams
+from data.sim import CableSim
 from data.sim_geometry import tunnel_geometry
+from data.sim_types import SimParams
 
 if TYPE_CHECKING:
     from routing.lookahead import Move

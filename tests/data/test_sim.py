@@ -11,7 +11,8 @@ import pytest
 import shapely
 
 from data.board import BoardSpec, board_from_dict, load_board
-from data.sim import CableSim, SimulationError
+from data.errors import SimulationError
+from data.sim import CableSim
 from data.sim_curated import (
     DESIGNS,
     CuratedGoalError,
