@@ -601,10 +601,10 @@ def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
     """Segment the cables in a BGR photo and trace them, longest first.
 
     A named colour traces the cables of that colour. ``auto`` traces each cable-like colour
-    class on its own (a crossing of two colours is then no crossing for the tracer) and,
-    when no colour class is cable-like (a cable of the table's colour, say orange on wood),
-    the pixels that stand out of the background (``contrast_mask``). Returns an empty list
-    when no cable is found.
+    class on its own (a crossing of two colours is then no crossing for the tracer), and
+    the cable-like pixels away from those that stand out of the background by colour
+    (``standout_mask``: a cable of the table's own hue, say orange on wood, or of no
+    class). Returns an empty list when no cable is found.
     """
     img = np.asarray(image_bgr)
     if parse_color(color) is not None:
