@@ -15,10 +15,9 @@ anchors and off it into the other arm, the chord expected turned by a bending ar
 curvature; an arc costs less than an S) plus a width term, plus the share of that cubic
 off the mask (a cable lies on the mask; two crossings merged into one region leave
 background between them that a wrong pairing cuts across); an arm may stay
-unpaired (a cable ends in the blob, or a T). An edge much wider than the arms around it,
-between two odd regions or from a Y to an end, carries two cables side by side: two lanes
-(a little wider suffices towards an end beyond the image border, where two cables leaving
-side by side merge; such an end branch is anchored at the border when the region covers it).
+unpaired (a cable ends in the blob, or a T). An edge much wider than the arms around it
+carries two cables side by side: two lanes (``detection.lanes``; an end branch beyond the
+image border is anchored at the border when the region covers it).
 The two ends of one edge (a loop of cable through its own crossing) are never paired with each
 other when the region has other arms, so the loop's cable passes the crossing twice. A shallow
 self-crossing that thinning splits into a *lens* (two 3-way junctions joined by the loop and
@@ -41,19 +40,12 @@ from detection.bending import (
     off_mask,
     signed_angle,
     turn_cost,
-    unit,
     width_cost,
 )
+from detection.lanes import Arm, ArmGeom, Lane, arm_dir, assign_lanes, shared_edges, through
 from detection.skeleton import END, JUNCTION, SkeletonGraph, edge_halfwidth, oriented
 
 FloatArray = npt.NDArray[np.float64]
-
-#: An edge end: (edge id, side), side 0 at ``Edge.u``, 1 at ``Edge.v``.
-Arm = tuple[int, int]
-
-#: One cable's way along an edge end: (edge id, side, lane); lane 0 only, except on an edge
-#: two cables share (lane 0 is then the cable on the left looking from ``u`` to ``v``).
-Lane = tuple[int, int, int]
 
 #: The cost (rad^2) of leaving an arm unpaired.
 UNPAIRED_COST = 1.2
@@ -64,39 +56,12 @@ LOOP_UNPAIRED_COST = 4.0
 #: A lens whose edges are at least this share of its outer arms' width is a cable's loop.
 LENS_WIDTH_RATIO = 0.75
 
-#: An edge at least this much wider than the arms around it carries two cables side by side.
-SHARED_WIDTH_RATIO = 1.3
-
-#: ... or this much, on an edge from a Y out of the image: the two cables' bands merge
-#: where the replicated border smears them, so the band is no wider than the two.
-BORDER_SHARED_WIDTH_RATIO = 1.15
-
 #: The cost (rad^2) of a pairing whose joining cubic lies wholly off the mask (a real
 #: cable lies on it); a tenth off costs about a 70 degree turn.
 OFF_MASK_WEIGHT = 16.0
 
 #: Regions with more arms than this are paired greedily instead of exactly.
 MAX_EXACT_ARMS = 10
-
-
-@dataclass
-class ArmGeom:
-    """Where an arm leaves its crossing region.
-
-    Attributes:
-        anchor: (2,) float64 rc, px: the first kept skeleton point outside the region.
-        out_dir: (2,) float64 unit rc direction away from the region along the arm.
-        trim_px: arc length (px) of the edge cut at this end.
-        halfwidth: the arm's half width, px (median distance transform along its edge).
-        curvature: signed curvature (1/px) of the arm beyond the anchor, going away from the
-            region (positive turning from +row towards +col); 0 when the arm is too short.
-    """
-
-    anchor: FloatArray
-    out_dir: FloatArray
-    trim_px: float
-    halfwidth: float
-    curvature: float = 0.0
 
 
 @dataclass
@@ -162,7 +127,7 @@ def _splays(g: SkeletonGraph, eid: int, hw: float) -> bool:
     for n, far in ((e.u, e.v), (e.v, e.u)):
         away = g.nodes[n].rc - g.nodes[far].rc
         for i, side in g.incident(n):
-            if i != eid and float(np.dot(_arm_dir(g, i, side, hw), away)) <= 0.0:
+            if i != eid and float(np.dot(arm_dir(g, i, side, hw), away)) <= 0.0:
                 return False
     return True
 
@@ -352,95 +317,6 @@ def _greedy(arms: list[Lane], cost: FloatArray, forbid: set[frozenset[int]]) -> 
     return out
 
 
-def _arm_dir(g: SkeletonGraph, eid: int, side: int, hw: float) -> FloatArray:
-    """Return the direction (rc, not unit) from an edge's end node to a point along it.
-
-    The point is two half widths beyond the node's blob, at most half-way along the edge.
-    """
-    n = g.edges[eid].end_node(side)
-    pts = oriented(g.edges[eid], side)
-    s = arclen(pts)
-    reach = min(float(s[-1]) / 2.0, g.nodes[n].halfwidth + 2.0 * hw)
-    out: FloatArray = pts[min(int(np.searchsorted(s, reach)), len(pts) - 1)] - g.nodes[n].rc
-    return out
-
-
-def _is_y(g: SkeletonGraph, arms: list[Arm], eid: int) -> bool:
-    """Return whether a region of three arms is a Y into edge ``eid``: both others head back."""
-    if len(arms) != 3 or sum(a[0] == eid for a in arms) != 1:
-        return False
-    hw = edge_halfwidth(g, g.edges[eid])
-    band = unit(next(_arm_dir(g, *a, hw) for a in arms if a[0] == eid))
-    return all(float(np.dot(unit(_arm_dir(g, *a, hw)), band)) < -0.5 for a in arms if a[0] != eid)
-
-
-def _shared_edges(g: SkeletonGraph, regions: list[list[int]], internal: set[int]) -> set[int]:
-    """Return the edges two cables share: wider than the arms around them.
-
-    Such an edge joins two odd regions (two cables lying along each other between two
-    crossings), or runs from a Y (two cables coming together at a shallow angle) to an end
-    (the two go on side by side to the border, or to their tips).
-    """
-    region_of = {n: i for i, reg in enumerate(regions) for n in reg}
-    arms_of: dict[int, list[Arm]] = {}
-    for eid, e in g.edges.items():
-        if eid in internal:
-            continue
-        for side in (0, 1):
-            r = region_of.get(e.end_node(side))
-            if r is not None:
-                arms_of.setdefault(r, []).append((eid, side))
-    out = set()
-    for eid, e in g.edges.items():
-        ru, rv = region_of.get(e.u), region_of.get(e.v)
-        if eid in internal or ru == rv or (ru is None and g.nodes[e.u].kind != END) or (
-                rv is None and g.nodes[e.v].kind != END):
-            continue
-        ends = [r for r in (ru, rv) if r is not None]
-        if any(len(arms_of[r]) % 2 == 0 for r in ends):
-            continue
-        others = [edge_halfwidth(g, g.edges[a[0]]) for r in ends for a in arms_of[r]
-                  if a[0] != eid]
-        if not others:
-            continue
-        # Towards an end, only a Y: a single cable that thickens to its end (a blob, the
-        # border) has a plain crossing or a stub at its other end.
-        ratio = BORDER_SHARED_WIDTH_RATIO if len(ends) == 1 and (
-            g.at_border(e.u) or g.at_border(e.v)) else SHARED_WIDTH_RATIO
-        if edge_halfwidth(g, e) > ratio * float(np.median(others)) and (
-                len(ends) == 2 or _is_y(g, arms_of[ends[0]], eid)):
-            out.add(eid)
-    return out
-
-
-def _assign_lanes(pairs: list[tuple[Lane, Lane]], geoms: dict[Arm, ArmGeom],
-                  double: set[int]) -> list[tuple[Lane, Lane]]:
-    """Give the two cables on a shared edge lanes by side: lane 0 on the left from u to v."""
-    out = []
-    by_edge: dict[int, list[tuple[Lane, Lane]]] = {}
-    for a, b in pairs:
-        if a[0] in double and b[0] not in double:
-            a, b = b, a
-        if b[0] in double and a[0] not in double:
-            by_edge.setdefault(b[0], []).append((a, b))
-        else:
-            out.append((a, b))
-    for eid, got in by_edge.items():
-        if len(got) != 2:
-            out += got
-            continue
-        side = got[0][1][1]
-        ref = geoms[(eid, side)]
-        along = ref.out_dir if side == 0 else -ref.out_dir  # the edge's u -> v direction
-        offs = [geoms[a[:2]].anchor - ref.anchor for a, _ in got]
-        left = [float(along[0] * v[1] - along[1] * v[0]) for v in offs]
-        if left[1] > left[0]:
-            got.reverse()
-        for copy, (a, _) in enumerate(got):
-            out.append((a, (eid, side, copy)))
-    return out
-
-
 def _lens_arm(g: SkeletonGraph, arm: Arm, centre: FloatArray, radius: float,
               fit_factor: float) -> ArmGeom:
     """Cut an arm at a lens junction; an end branch wholly inside is anchored at its tip."""
@@ -545,17 +421,19 @@ def _resolve_lenses(g: SkeletonGraph, regions: list[list[int]], rad: dict[int, f
 
 
 def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_factor: float,
-            default_hw: float, cubic: bool = True, mask_pairing: bool = False) -> Resolution:
+            default_hw: float, cubic: bool = True, mask_pairing: bool = False,
+            chains: bool = False) -> Resolution:
     """Find the crossing regions of ``g``, cut them out and pair their arms.
 
     ``cubic``: pairings cost the joining cubic's bending (:func:`turn_cost`);
-    ``mask_pairing``: and the share of that cubic off the mask (``pair_costs``).
+    ``mask_pairing``: and the share of that cubic off the mask (``pair_costs``);
+    ``chains``: two cables may share a chain of edges through crossings (``_chains``).
 
     The edges inside regions (and end branches wholly inside one) are removed from ``g``.
     """
     regions, rad, internal = find_regions(g, trim_factor=trim_factor,
                                           merge_factor=merge_factor, default_hw=default_hw)
-    double = _shared_edges(g, regions, internal)
+    double = shared_edges(g, regions, internal, chains)
     res = Resolution(link={}, geoms={}, conf={}, dropped=set(internal),
                      lanes={eid: 2 if eid in double else 1 for eid in g.edges}, sided=set(double))
     done = _resolve_lenses(g, regions, rad, internal | double, res, fit_factor)
@@ -581,13 +459,15 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
                 continue
             res.geoms[arm] = geom
             kept += [(arm[0], arm[1], c) for c in range(res.lanes[arm[0]])]
-        if len(arms) != 3:  # beyond a Y, a cable may cross over before it takes its lane
-            res.sided -= {a[0] for a in arms}
         res.regions.append(kept)
         if len(kept) < 2:
+            res.sided -= {a[0] for a in arms} if len(arms) != 3 else set()
             continue
         pairs, conf = _pair(kept, res.geoms, double, cubic, g.dt if mask_pairing else None)
-        for a, b in _assign_lanes(pairs, res.geoms, double):
+        assigned = assign_lanes(pairs, res.geoms, double, chains)
+        if len(arms) != 3:  # beyond a Y, a cable may cross over before it takes its lane
+            res.sided -= {a[0] for a in arms} - (through(assigned, double) if chains else set())
+        for a, b in assigned:
             res.link[a], res.link[b] = b, a
             res.conf[a] = res.conf[b] = conf
     for eid in res.dropped:

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from detection.crossings import Lane, Resolution, pair_costs
+from detection.crossings import Resolution, pair_costs
+from detection.lanes import Lane
 
 #: The most extra bending (rad^2) accepted to open a ring: what joining the unpaired arm
 #: costs beyond the pairing of the ring it replaces.

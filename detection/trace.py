@@ -23,7 +23,8 @@ from detection.bending import angle as _angle
 from detection.bending import arclen as _arclen
 from detection.bending import fit_direction as _fit_direction
 from detection.bending import hermite as _hermite
-from detection.crossings import Lane, resolve
+from detection.crossings import resolve
+from detection.lanes import Lane
 from detection.rings import open_rings
 from detection.skeleton import (
     SkeletonGraph,
@@ -70,10 +71,14 @@ class TraceParams:
         border_stubs: an end branch that leaves the image is kept (not a spur, however
             short), anchored at the border when it lies inside a crossing region, and
             carries two cables from a Y at a lower width ratio
-            (``crossings.BORDER_SHARED_WIDTH_RATIO``): two cables leaving the image side by
+            (``lanes.BORDER_SHARED_WIDTH_RATIO``): two cables leaving the image side by
             side merge into one band there.
         mask_pairing: a pairing also costs the share of its joining cubic that runs over
             the background (``crossings.OFF_MASK_WEIGHT``): a cable lies on the mask.
+        shared_chains: two cables lying along each other in one band may share a chain of
+            edges through crossings with other cables, from where they come together to
+            where they part (``lanes.CHAIN_WIDTH_RATIO``); off: only an edge between
+            two crossings, 1.3x wider than the arms around it.
     """
 
     max_gap_px: float = 40.0
@@ -93,6 +98,7 @@ class TraceParams:
     eye_factor: float = 0.0
     border_stubs: bool = True
     mask_pairing: bool = True
+    shared_chains: bool = True
 
 
 #: The tracing of colour-threshold masks of photos (the board pipeline, ``trace_image``):
@@ -104,7 +110,8 @@ class TraceParams:
 #: The off-mask pairing cost (``mask_pairing``) left the board benchmark's sequences as
 #: they were (83.0 %, cable coverage +0.04 %): photos go without it.
 PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
-                          cubic_pairing=False, eye_factor=2.0, mask_pairing=False)
+                          cubic_pairing=False, eye_factor=2.0, mask_pairing=False,
+                          shared_chains=False)
 
 
 @dataclass
@@ -184,7 +191,7 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
     default_hw = float(np.median(hws)) if hws else 1.0
     res = resolve(g, trim_factor=p.trim_factor, fit_factor=p.fit_factor,
                   merge_factor=p.merge_factor, default_hw=default_hw, cubic=p.cubic_pairing,
-                  mask_pairing=p.mask_pairing)
+                  mask_pairing=p.mask_pairing, chains=p.shared_chains)
     open_rings(res, cubic=p.cubic_pairing)
     geoms, link, conf_at = res.geoms, res.link, res.conf
 
@@ -194,8 +201,11 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
         arm_in = (eid, side)
         pts = g.edges[eid].rc
         if res.lanes.get(eid, 1) == 2 and eid in res.sided:
-            pts = _lane_offset(g, pts, copy, [geoms[link[q][:2]].halfwidth
-                                              for q in (lane, (eid, 1 - side, copy)) if q in link])
+            # A lane going on along another shared edge (a chain): its cable is half that band.
+            split = 2.0 if p.shared_chains else 1.0
+            pts = _lane_offset(g, pts, copy, [
+                geoms[link[q][:2]].halfwidth / (split if res.lanes.get(link[q][0], 1) == 2 else 1.0)
+                for q in (lane, (eid, 1 - side, copy)) if q in link])
         pts = pts if side == 0 else pts[::-1]
         s = _arclen(pts)
         t0 = geoms[arm_in].trim_px if arm_in in geoms else 0.0

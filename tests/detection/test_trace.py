@@ -528,6 +528,27 @@ def test_two_cables_merging_to_the_border_are_both_traced(width: int) -> None:
         assert float(dist_to(p.points_px, shared).max()) < 0.25 * width
 
 
+def band(pts: list[tuple[float, float]]) -> FloatArray:
+    """A polyline through ``pts``, about 1 px apart."""
+    a = np.asarray(pts, np.float64)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(a, axis=0).T))])
+    t = np.linspace(0.0, float(s[-1]), int(s[-1]))
+    return np.stack([np.interp(t, s, a[:, 0]), np.interp(t, s, a[:, 1])], axis=1)
+
+
+@pytest.mark.parametrize(("width", "crossers"), [(12, (320.0,)), (16, (320.0,)),
+                                                 (16, (260.0, 380.0))])
+def test_two_cables_in_one_band_through_a_crossing_are_each_one_path(
+        width: int, crossers: tuple[float, ...]) -> None:
+    # Two cables come together, run side by side in one band through the crossings of one or
+    # two others, and part again: the band's edges carry both, and each comes back whole.
+    curves = [band([(0, 120), (180, 240 - width / 2), (460, 240 - width / 2), (639, 120)]),
+              band([(0, 360), (180, 240 + width / 2), (460, 240 + width / 2), (639, 360)])]
+    curves += [band([(x, 0), (x, 479)]) for x in crossers]
+    paths = trace_mask(render(curves, width))
+    assert_one_each(paths, curves, width / 2)
+
+
 @pytest.mark.parametrize("angle_deg", [8, 15])
 def test_shallow_exit_is_traced_to_where_the_centre_leaves(angle_deg: float) -> None:
     # The cable leaves through the bottom border at a shallow angle: it touches the border
