@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from data.errors import InputError
 from data.types import Centreline, Failure, FailureReason
-from detection.shadows import component_shadows, shifted
+from detection.shadows import cast_shadows, shifted
 from detection.trace import PHOTO_MASKS, trace_mask
 
 BoolArray = npt.NDArray[np.bool_]
@@ -81,6 +81,14 @@ _LIT_REACH_PX = 6
 _RECENTRE_DIRS = 16
 _RECENTRE_PROBE_PX = 3
 _RECENTRE_GAIN = 0.5
+#: A loop's eye filled by its shadow (``_ridge_mask``): the bright ridge's scale (px), its
+#: least strength (share of the contrast threshold), the most gradient away from the light
+#: (share of the ridge's curvature times the scale: a shadow's outer shoulder has more), and
+#: how far (px) beside the contrast pieces it is looked for.
+_RIDGE_SIGMA_PX = 2.0
+_RIDGE_MIN = 0.075
+_RIDGE_SHOULDER = 0.5
+_RIDGE_REACH_PX = 3
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
 
 
@@ -272,15 +280,15 @@ def _cable_like(
         return parts.mask(keep), 0.0
     # A pixel's nearest background pixel is never beyond its component's ring of background:
     # the box holds it, and the specks left in do not change it.
-    dt = cv2.distanceTransform(parts.closed, cv2.DIST_L2, 3)
-    widths = np.zeros(n)
+    widths = _piece_widths(parts, np.asarray(cv2.distanceTransform(parts.closed, cv2.DIST_L2, 3),
+                                             np.float32))
     lengths = np.zeros(n)
     for k in np.flatnonzero(parts.kept).tolist():
         x, y, bw, bh, area = (int(v) for v in parts.stats[k])
         sub = parts.labels[y : y + bh, x : x + bw] == k
-        width = 2.0 * max(1.0, float(np.percentile(dt[y : y + bh, x : x + bw][sub], 95)))
+        width = float(widths[k])
         length = area / width
-        widths[k], lengths[k] = width, length
+        lengths[k] = length
         if width > max_width_px or length < min_length_px or length / width < min_aspect:
             continue
         # Every vertex of the pixels' hull has a background 4-neighbour: the outline tests
@@ -428,6 +436,87 @@ def _recentre(mask: BoolArray, bright: BoolArray, dark: BoolArray) -> BoolArray:
     return shifted(mask, -round(s * np.cos(ang)), -round(s * np.sin(ang)))
 
 
+def _piece_widths(parts: _Parts, dt: npt.NDArray[np.float32]) -> npt.NDArray[np.float64]:
+    """Return the (n,) widths of a mask's pieces: twice their distance transform's 95th
+    percentile, at least 2 px; 0 for the specks and the background."""
+    widths = np.zeros(len(parts.kept))
+    for k in np.flatnonzero(parts.kept).tolist():
+        x, y, bw, bh, _ = (int(v) for v in parts.stats[k])
+        sub = parts.labels[y : y + bh, x : x + bw] == k
+        widths[k] = 2.0 * max(1.0, float(np.percentile(dt[y : y + bh, x : x + bw][sub], 95)))
+    return widths
+
+
+def _wide_neighbour(parts: _Parts, m: BoolArray, min_len: float) -> bool:
+    """Return whether a long piece next to the cable mask ``m`` was left out as too wide.
+
+    A loop whose eye its own shadow fills is a blob, wider than ``_EXTRA_WIDTH`` times the
+    cable (``m``'s width), beside the cable's other pieces: ``_cable_like`` leaves it out.
+    """
+    box = parts.box
+    inside = m[box]
+    grown = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX)[box] > 0
+    near = np.zeros(len(parts.kept), np.bool_)
+    near[np.unique(parts.labels[grown])] = True
+    near[np.unique(parts.labels[inside])] = False
+    near &= parts.kept
+    if not near.any() or not inside.any():
+        return False
+    dt = np.asarray(cv2.distanceTransform(parts.closed, cv2.DIST_L2, 3), np.float32)
+    ref = 2.0 * float(np.percentile(dt[inside], 95))
+    widths = _piece_widths(parts, dt)
+    wide = near & (widths > _EXTRA_WIDTH * ref) & \
+        (parts.stats[:, cv2.CC_STAT_AREA] >= min_len * widths)
+    return bool(wide.any())
+
+
+def _ridge_mask(diff: npt.NDArray[np.int16], thr: npt.NDArray[np.int16], parts: _Parts,
+                away: tuple[float, float] | None, min_len: float) -> BoolArray:
+    """Return the (H, W) bool bright ridge along a contrast cable's top, next to its pieces.
+
+    A light cable's top is brighter than its dark side, and than its lit rim, so its
+    middle is a bright ridge (Hessian of the board contrast ``diff`` at
+    ``_RIDGE_SIGMA_PX``), and its shadow, which fills a small loop's eye, is none: a loop
+    comes out as a ring. A shadow's outer shoulder (the board beyond it) is a ridge too, but
+    rising away from the light (``away``, the unit (x, y) direction of the cast shadows).
+    Only the ridge within ``_RIDGE_REACH_PX`` of the long contrast pieces is kept (the
+    rims of holes and pegs are ridges too).
+    """
+    sig = _RIDGE_SIGMA_PX
+    out = np.zeros(parts.shape, np.bool_)
+    if not parts.kept.any():
+        return out
+    # the pieces' box grown by the blur's reach: where the pieces are, in it
+    pad = int(3 * sig) + _RIDGE_REACH_PX
+    (ys, xs), (hgt, wid) = parts.box, parts.shape
+    box = (slice(max(0, ys.start - pad), min(hgt, ys.stop + pad)),
+           slice(max(0, xs.start - pad), min(wid, xs.stop + pad)))
+    by, bx = ys.start - box[0].start, xs.start - box[1].start
+    g = cv2.GaussianBlur(diff[box].astype(np.float32), (0, 0), sig)
+    dxx = cv2.Sobel(g, cv2.CV_32F, 2, 0, ksize=3)
+    dyy = cv2.Sobel(g, cv2.CV_32F, 0, 2, ksize=3)
+    dxy = cv2.Sobel(g, cv2.CV_32F, 1, 1, ksize=3)
+    disc = np.sqrt((dxx - dyy) ** 2 + 4 * dxy ** 2)
+    across = 0.5 * (dxx + dyy - disc)  # the curvature across a bright ridge, < 0
+    along = 0.5 * (dxx + dyy + disc)
+    # Sobel 3x3 gives 4x the second and 8x the first derivative
+    ridge = np.maximum(0, -across - np.abs(along)) * (sig * sig / 4) > _RIDGE_MIN * thr[box]
+    if away is not None:
+        gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+        gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+        ridge &= (gx * away[0] + gy * away[1]) / 8 < \
+            _RIDGE_SHOULDER * sig * np.maximum(0, -across) / 4
+    dt = np.asarray(cv2.distanceTransform(parts.closed, cv2.DIST_L2, 3), np.float32)
+    widths = _piece_widths(parts, dt)
+    long_ones = parts.kept & (parts.stats[:, cv2.CC_STAT_AREA] >= min_len * widths)
+    pieces = np.zeros(g.shape, np.uint8)
+    ph, pw = parts.labels.shape
+    pieces[by : by + ph, bx : bx + pw] = long_ones[parts.labels]
+    near = cv2.dilate(pieces, _SQUARE3, iterations=_RIDGE_REACH_PX) > 0
+    out[box] = ridge & near
+    return out
+
+
 def segment_cable(
     image_bgr: UInt8Array,
     color: str = "auto",
@@ -448,7 +537,9 @@ def segment_cable(
     (``_cable_like``); the loose window's pieces touching what is kept are added
     (hysteresis: shaded and glossy stretches). ``contrast=True`` takes the pixels that stand
     out of the background (``contrast_mask``) instead of a colour class: for a white, grey or
-    black cable on a light board.
+    black cable on a light board. A light one with a piece beside it too wide for a cable
+    (a loop its shadow fills, ``_wide_neighbour``) is its top's bright ridge instead
+    (``_ridge_mask``), which keeps the loop a ring.
 
     Args:
         color: a ``CableColor`` name, ``"#rrggbb"``, or ``"auto"`` (the most cable-like
@@ -492,8 +583,8 @@ def segment_cable(
         # round the component: its dark pixels go before labelling, but for those beside a
         # lit side (a cable lying in the shadow).
         near_lit = cv2.dilate(lit.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX) > 0
-        cut = component_shadows(dark, drop) & ~near_lit
-        raw = ((diff > thr) | (dark & ~cut)) & ~drop
+        cast, away = cast_shadows(dark, drop)
+        raw = ((diff > thr) | (dark & ~(cast & ~near_lit))) & ~drop
         parts = _clean(raw, min_area)
         _drop_shadows(parts, lit, drop)
         m, score = _cable_like(parts, min_len, min_aspect, max_width, extra_aspect,
@@ -501,6 +592,14 @@ def segment_cable(
         if score <= 0:
             return Failure(FailureReason.NO_CABLE, f"no cable-like region of {color!r} "
                                                    "standing out of the background")
+        if recentre and target is not CableColor.BLACK and _wide_neighbour(parts, m, min_len):
+            # A loop filled by its shadow: the cable's top ridge keeps it a ring, and lies
+            # on the cable already. Elsewhere the ridge loses more (ends, faint stretches).
+            ridge, r_score = _cable_like(
+                _clean(_ridge_mask(diff, thr, parts, away, min_len) & ~drop, min_area),
+                min_len, min_aspect, max_width, extra_aspect, joint_outline=True)
+            if r_score > 0:
+                return ridge
         # The faint lit side beside the dark one (hysteresis): the cable, not its dark side
         # and shadow, is what the centreline runs down.
         beside = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX) > 0

@@ -2,7 +2,7 @@
 
 A white or grey cable is found by its contrast with the board, and a component's shadow
 has that contrast too: merged with the cable it widens it or leads the trace round the
-component. :func:`component_shadows` finds them from the components' footprints alone.
+component. :func:`cast_shadows` finds them from the components' footprints alone.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ _T = TypeVar("_T", bound=np.generic)
 
 BoolArray = npt.NDArray[np.bool_]
 
-#: Components' cast shadows (``component_shadows``): the light directions tried, ...
+#: Components' cast shadows (``cast_shadows``): the light directions tried, ...
 _SHADOW_DIRS = 16
 #: ... how far (px, half size) the far rims are moved out to tell the light direction, ...
 _SHADOW_PROBE_PX = 4
@@ -40,8 +40,13 @@ def shifted(a: npt.NDArray[_T], dx: int, dy: int) -> npt.NDArray[_T]:
     return out
 
 
-def component_shadows(dark: BoolArray, exclude: BoolArray) -> BoolArray:
-    """Return the (H, W) bool pixels in the components' cast shadows (empty when unsure).
+def cast_shadows(dark: BoolArray, exclude: BoolArray
+                 ) -> tuple[BoolArray, tuple[float, float] | None]:
+    """Return the components' cast shadows and the unit (x, y) direction they are cast in.
+
+    The shadows are (H, W) bool pixels, empty when unsure. The direction, away from the
+    light, is given whenever the components are clearly darker on one side, even where
+    their shadows are too short or faint to cut (a high light); else it is None.
 
     The components are the pieces of ``exclude`` that do not touch the window's border (the
     rest is off the board). One distant light casts every shadow the same way: the
@@ -59,7 +64,7 @@ def component_shadows(dark: BoolArray, exclude: BoolArray) -> BoolArray:
     comp = np.where(np.isin(lab, edge), 0, lab).astype(np.int32)
     none = np.zeros(dark.shape, np.bool_)
     if n <= 1 or not comp.any():
-        return none
+        return none, None
     free = ex == 0
     fracs = []
     for k in range(_SHADOW_DIRS):
@@ -71,11 +76,13 @@ def component_shadows(dark: BoolArray, exclude: BoolArray) -> BoolArray:
         fracs.append(float(dk[at].mean()) if at.any() else 0.0)
     k = int(np.argmax(fracs))
     # the side facing the light is lit: a shadow is dark on one side only
-    if fracs[k] < _SHADOW_DARK or fracs[k] < _SHADOW_SIDES * fracs[(k + _SHADOW_DIRS // 2)
-                                                                   % _SHADOW_DIRS]:
-        return none
+    if fracs[k] < _SHADOW_SIDES * fracs[(k + _SHADOW_DIRS // 2) % _SHADOW_DIRS] or \
+            fracs[k] <= 0.0:
+        return none, None
     ang = 2 * np.pi * k / _SHADOW_DIRS
     ux, uy = float(np.cos(ang)), float(np.sin(ang))
+    if fracs[k] < _SHADOW_DARK:  # short or faint shadows: the way they fall, but none cut
+        return none, (ux, uy)
     far = _far_rim(comp, ux, uy)
     alive = np.ones(n, np.bool_)
     alive[0] = False
@@ -96,7 +103,7 @@ def component_shadows(dark: BoolArray, exclude: BoolArray) -> BoolArray:
     big = np.repeat(np.repeat(out, 2, axis=0), 2, axis=1)[:dark.shape[0], :dark.shape[1]]
     full = none.copy()
     full[:big.shape[0], :big.shape[1]] = big
-    return full
+    return full, (ux, uy)
 
 
 def _far_rim(comp: npt.NDArray[np.int32], ux: float, uy: float) -> npt.NDArray[np.int32]:

@@ -18,7 +18,7 @@ from detection.cable import (
     segment_cable,
     trace_image,
 )
-from detection.shadows import component_shadows
+from detection.shadows import cast_shadows
 from detection.trace import trace_mask
 
 FloatArray = npt.NDArray[np.float64]
@@ -296,7 +296,7 @@ def test_contrast_cable_centre_is_between_its_sides() -> None:
     assert float(np.median(offset)) < 3.0  # 6 px with the dark side and shadow alone
 
 
-def test_component_shadows_are_cut_off_the_cable() -> None:
+def test_cast_shadows_are_cut_off_the_cable() -> None:
     # Components (left out) cast soft shadows downwards, all the same way (one light); a
     # white cable runs through a clip whose shadow band joins the cable's two ends beside
     # it: the band must go (the trace would run round the clip through it), the cable stay.
@@ -319,7 +319,7 @@ def test_component_shadows_are_cut_off_the_cable() -> None:
                      axis=1)
     truth = draw_shaded(img, left, (240, 240, 238)) | draw_shaded(img, right, (240, 240, 238))
     dark, _ = _board_contrast(img, exclude, 0.13, 4)
-    cast = component_shadows(dark < -20, exclude)
+    cast, _ = cast_shadows(dark < -20, exclude)
     band = np.zeros(img.shape[:2], np.bool_)
     band[326:334, 220:380] = True  # the clip's shadow beyond the grown clip, off the cable
     assert cast[band].mean() > 0.8

@@ -340,3 +340,31 @@ def test_a_white_cables_shadow_does_not_pull_a_peg_off(board: BoardSpec) -> None
     for comp in board.components:
         nearest = float(np.min(np.hypot(*(true_mm - comp.shape.center).T)))
         assert nearest < 1.5, (comp.id, nearest)
+
+
+#: The generator's state (PCG64 state, its cached 32-bit half) before scenes 66 and 127 of
+#: ``bench/detection.py --seed 2026``.
+_SEED_2026_AT = {
+    66: (289184620795409714659241421026604282286, 3517778227),
+    127: (42333742333895830425019839075611204598, 3452252480),
+}
+_SEED_2026_INC = 253583831573602660626028118101560951819
+
+
+@pytest.mark.parametrize("k", sorted(_SEED_2026_AT))
+def test_a_white_loop_its_shadow_fills_is_traced_round(board: BoardSpec, k: int) -> None:
+    # A white cable's small loop: its shadow fills the eye, so its contrast pieces make a
+    # blob, too wide for a cable, beside the cable; the trace used to cut across the loop
+    # (the sequence lost its regions). The cable's bright top ridge keeps the loop a ring.
+    rng = np.random.default_rng(0)
+    state, half = _SEED_2026_AT[k]
+    rng.bit_generator.state = {"bit_generator": "PCG64", "state": {
+        "state": state, "inc": _SEED_2026_INC}, "has_uint32": 1, "uinteger": half}
+    scene = render_scene(board, rng)
+    assert scene.color == "white"
+    res = Detector(board, color="white").detect(scene.image)
+    assert isinstance(res, FrameDetection), res
+    graph = build_graph(board)
+    truth = encode_path(graph, scene.path_mm).sequence
+    assert res.cable.points_mm is not None
+    assert encode_path(graph, res.cable.points_mm).sequence in (truth, truth[::-1])
