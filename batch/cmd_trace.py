@@ -15,7 +15,8 @@ import numpy.typing as npt
 
 from data.errors import InputError
 from data.types import Centreline
-from detection.cable import parse_color, trace_image
+from detection.cable import parse_color
+from detection.photo import trace_image
 from detection.trace import trace_mask
 
 #: Exit status when some of several images could not be read (as ``batch run``'s).

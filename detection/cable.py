@@ -19,7 +19,7 @@ import numpy as np
 import numpy.typing as npt
 
 from data.errors import InputError
-from data.types import Centreline, Failure, FailureReason
+from data.types import Failure, FailureReason
 from detection.shadows import cast_shadows, shifted
 from detection.trace import PHOTO_MASKS, trace_mask
 
@@ -74,7 +74,7 @@ _SHADOW_HUG = 0.5
 #: ... the band along the edge, px.
 _BAND_PX = 2
 #: The lit side of a contrast cable is looked for this far (px) beside its dark side.
-_LIT_REACH_PX = 6
+LIT_REACH_PX = 6
 #: A contrast cable's mask is moved towards the light (``_recentre``): the directions tried,
 #: how far (px) its bright pixels are moved to tell the light, and the move as a share of
 #: the mask's half-width (its dark side and shadow make it wider than the cable).
@@ -129,11 +129,11 @@ def color_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int], *,
     value): shaded and glossy stretches of a cable, to be kept only where they touch the
     strict mask (hysteresis).
     """
-    out: BoolArray = _class_mask(hsv, color, loose) > 0
+    out: BoolArray = class_mask(hsv, color, loose) > 0
     return out
 
 
-def _class_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int],
+def class_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int],
                 loose: bool) -> UInt8Array:
     """Return ``color_mask`` as (H, W) uint8, 255 in the class: one ``inRange`` per box."""
     img = np.asarray(hsv, np.uint8)
@@ -231,7 +231,7 @@ class _Parts(NamedTuple):
         return out
 
 
-def _clean(mask: BoolArray, min_area_px: int) -> _Parts:
+def clean_parts(mask: BoolArray, min_area_px: int) -> _Parts:
     """Close small breaks, drop specks (components below ``min_area_px``)."""
     shape = (int(mask.shape[0]), int(mask.shape[1]))
     # The opening and closing reach 1 + 2 px: in a box 5 px wider than the pixels, the
@@ -251,7 +251,7 @@ def _clean(mask: BoolArray, min_area_px: int) -> _Parts:
     return _Parts(shape, box, m, np.asarray(labels, np.int32), np.asarray(stats, np.int32), kept)
 
 
-def _cable_like(
+def cable_like(
     parts: _Parts, min_length_px: float, min_aspect: float, max_width_px: float,
     extra_aspect: float | None = None, joint_outline: bool = False,
     extra_length_px: float | None = None,
@@ -386,7 +386,7 @@ def _drop_shadows(parts: _Parts, lit: BoolArray, exclude: BoolArray) -> None:
     contact = np.bincount(parts.labels.ravel(), weights=band.ravel(), minlength=n) / _BAND_PX
     dt = cv2.distanceTransform(parts.closed, cv2.DIST_L2, 3)
     hgt, wid = parts.labels.shape
-    r = _LIT_REACH_PX
+    r = LIT_REACH_PX
     for k in np.flatnonzero(parts.kept & (contact > 0)).tolist():
         x, y, bw, bh, area = (int(v) for v in parts.stats[k])
         sub = parts.labels[y : y + bh, x : x + bw] == k
@@ -451,11 +451,11 @@ def _wide_neighbour(parts: _Parts, m: BoolArray, min_len: float) -> bool:
     """Return whether a long piece next to the cable mask ``m`` was left out as too wide.
 
     A loop whose eye its own shadow fills is a blob, wider than ``_EXTRA_WIDTH`` times the
-    cable (``m``'s width), beside the cable's other pieces: ``_cable_like`` leaves it out.
+    cable (``m``'s width), beside the cable's other pieces: ``cable_like`` leaves it out.
     """
     box = parts.box
     inside = m[box]
-    grown = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX)[box] > 0
+    grown = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=LIT_REACH_PX)[box] > 0
     near = np.zeros(len(parts.kept), np.bool_)
     near[np.unique(parts.labels[grown])] = True
     near[np.unique(parts.labels[inside])] = False
@@ -534,7 +534,7 @@ def segment_cable(
     """Return the (H, W) bool mask of the cable of a colour in a (H, W, 3) uint8 BGR image.
 
     The colour class's pixels (``color_mask``) are cleaned and filtered by shape
-    (``_cable_like``); the loose window's pieces touching what is kept are added
+    (``cable_like``); the loose window's pieces touching what is kept are added
     (hysteresis: shaded and glossy stretches). ``contrast=True`` takes the pixels that stand
     out of the background (``contrast_mask``) instead of a colour class: for a white, grey or
     black cable on a light board. A light one with a piece beside it too wide for a cable
@@ -582,12 +582,12 @@ def segment_cable(
         # A component's cast shadow merged with the cable would widen it or lead the trace
         # round the component: its dark pixels go before labelling, but for those beside a
         # lit side (a cable lying in the shadow).
-        near_lit = cv2.dilate(lit.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX) > 0
+        near_lit = cv2.dilate(lit.view(np.uint8), _SQUARE3, iterations=LIT_REACH_PX) > 0
         cast, away = cast_shadows(dark, drop)
         raw = ((diff > thr) | (dark & ~(cast & ~near_lit))) & ~drop
-        parts = _clean(raw, min_area)
+        parts = clean_parts(raw, min_area)
         _drop_shadows(parts, lit, drop)
-        m, score = _cable_like(parts, min_len, min_aspect, max_width, extra_aspect,
+        m, score = cable_like(parts, min_len, min_aspect, max_width, extra_aspect,
                                joint_outline=True)
         if score <= 0:
             return Failure(FailureReason.NO_CABLE, f"no cable-like region of {color!r} "
@@ -595,20 +595,20 @@ def segment_cable(
         if recentre and target is not CableColor.BLACK and _wide_neighbour(parts, m, min_len):
             # A loop filled by its shadow: the cable's top ridge keeps it a ring, and lies
             # on the cable already. Elsewhere the ridge loses more (ends, faint stretches).
-            ridge, r_score = _cable_like(
-                _clean(_ridge_mask(diff, thr, parts, away, min_len) & ~drop, min_area),
+            ridge, r_score = cable_like(
+                clean_parts(_ridge_mask(diff, thr, parts, away, min_len) & ~drop, min_area),
                 min_len, min_aspect, max_width, extra_aspect, joint_outline=True)
             if r_score > 0:
                 return ridge
         # The faint lit side beside the dark one (hysteresis): the cable, not its dark side
         # and shadow, is what the centreline runs down.
-        beside = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=_LIT_REACH_PX) > 0
+        beside = cv2.dilate(m.view(np.uint8), _SQUARE3, iterations=LIT_REACH_PX) > 0
         m = m | (lit & beside)
         return _recentre(m, diff > thr, dark) & ~drop if recentre else m
-    hsv = _hsv(img)
+    hsv = hsv_image(img)
     # 1 where the cable may be: and-ed with a class's 0 / 255 mask it gives a 0 / 1 bool one
     allowed = np.logical_not(drop).view(np.uint8)
-    cands = _colour_candidates(hsv, allowed, target, min_area, min_len, min_aspect, max_width,
+    cands = colour_candidates(hsv, allowed, target, min_area, min_len, min_aspect, max_width,
                                extra_aspect)
     if not cands:
         what = "any colour" if target is None else repr(color)
@@ -618,7 +618,7 @@ def segment_cable(
     if max_cables == 1 and rivals and rivals[0].score >= 0.5 * best.score:
         return Failure(FailureReason.AMBIGUOUS_CABLE,
                        f"two cable-like colours: {_name(best.cls)} and {_name(rivals[0].cls)}")
-    mask = _with_loose(hsv, allowed, best.cls, best.mask, min_area)
+    mask = with_loose(hsv, allowed, best.cls, best.mask, min_area)
     if max_cables is not None and count_paths:
         # A gap (the cable under a component) is likelier than a second cable: bridge wide.
         paths = trace_mask(mask, params=replace(PHOTO_MASKS,
@@ -632,12 +632,12 @@ def segment_cable(
     return mask
 
 
-def _hsv(img: UInt8Array) -> UInt8Array:
+def hsv_image(img: UInt8Array) -> UInt8Array:
     """Return the (H, W, 3) uint8 HSV of a BGR image, median-blurred (sensor noise) first."""
     return np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
 
 
-def _colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
+def colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
                        target: CableColor | tuple[int, int, int] | None, min_area: int,
                        min_len: float, min_aspect: float, max_width: float,
                        extra_aspect: float | None) -> list[_Candidate]:
@@ -649,8 +649,8 @@ def _colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
     classes = list(CableColor) if target is None else [target]
     cands = []
     for cls in classes:
-        raw = cv2.bitwise_and(_class_mask(hsv, cls, False), allowed).view(np.bool_)
-        m, score = _cable_like(_clean(raw, min_area), min_len, min_aspect, max_width,
+        raw = cv2.bitwise_and(class_mask(hsv, cls, False), allowed).view(np.bool_)
+        m, score = cable_like(clean_parts(raw, min_area), min_len, min_aspect, max_width,
                                extra_aspect)
         if score > 0:
             cands.append(_Candidate(cls, m, score,
@@ -659,7 +659,7 @@ def _colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
     return cands
 
 
-def _with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int, int, int],
+def with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int, int, int],
                 mask: BoolArray, min_area: int) -> BoolArray:
     """Return a class's mask grown by its loose window (shaded, glossy stretches).
 
@@ -671,7 +671,7 @@ def _with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[in
     win = _window(mask.view(np.uint8), _GROW_MARGIN_PX)
     if win is None:
         return mask
-    loose = _clean(cv2.bitwise_and(_class_mask(hsv[win], cls, True),
+    loose = clean_parts(cv2.bitwise_and(class_mask(hsv[win], cls, True),
                                    allowed[win]).view(np.bool_), min_area).mask()
     mask = mask.copy()
     mask[win] = _grow(mask[win], loose)
@@ -683,105 +683,3 @@ def _name(cls: CableColor | tuple[int, int, int]) -> str:
         return cls.value
     b, g, r = cls
     return f"#{r:02x}{g:02x}{b:02x}"
-
-
-#: ``trace_image`` with ``auto`` traces every colour class whose cable-like pixels come to
-#: this share of the best one's (several cables of different colours in one photo).
-AUTO_SHARE = 0.25
-#: ... and keeps each class's pieces at least this many times as long as wide.
-_PIECE_ASPECT = 2.0
-#: ... of the classes (and the standing-out pixels) at least this share cable-shaped.
-_MIN_SHARE = 0.5
-#: ... and in at most this many pieces (wood grain's streaks are cable-shaped too).
-_MAX_PIECES = 20
-
-
-def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
-    """Segment the cables in a BGR photo and trace them, longest first.
-
-    A named colour traces the cables of that colour. ``auto`` traces each cable-like colour
-    class on its own (a crossing of two colours is then no crossing for the tracer), and
-    the cable-like pixels away from those that stand out of the background by colour
-    (``standout_mask``: a cable of the table's own hue, say orange on wood, or of no
-    class). Returns an empty list when no cable is found.
-    """
-    img = np.asarray(image_bgr)
-    if parse_color(color) is not None:
-        mask = segment_cable(img, color, max_cables=None)
-        masks = [] if isinstance(mask, Failure) else [mask]
-    else:
-        masks = _auto_masks(img)
-    paths = [p for m in masks for p in trace_mask(m, params=PHOTO_MASKS)]
-    return sorted(paths, key=lambda p: -p.length_px)
-
-
-def _auto_masks(img: UInt8Array) -> list[BoolArray]:
-    """Return one mask per cable-like colour class of a photo, and one of the other cables.
-
-    The last holds the cable-like pixels that stand out of the background
-    (``standout_mask``) away from the colour classes' cables: a cable of the table's own hue
-    (orange on wood: the class takes in the table) or of no class.
-    """
-    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-        msg = f"image must be (H, W, 3) uint8 BGR, got shape {img.shape!r} dtype {img.dtype!s}"
-        raise InputError(msg)
-    hgt, wid = img.shape[:2]
-    min_area = max(15, int(2e-5 * hgt * wid))
-    min_len, max_width = 0.1 * min(hgt, wid), 0.08 * min(hgt, wid)
-    hsv = _hsv(img)
-    allowed = np.ones((hgt, wid), np.uint8)
-    cands = _colour_candidates(hsv, allowed, None, min_area, min_len, 6.0, max_width, None)
-    # A class whose pixels are mostly not cable-shaped, or in many pieces, is a texture's
-    cands = [c for c in cands if c.share >= _MIN_SHARE and _pieces(c.mask) <= _MAX_PIECES]
-    colours = [c for c in cands if c.cls is not CableColor.GREY] or cands[:1]
-    out = []
-    for c in colours:
-        if c.score < AUTO_SHARE * colours[0].score:
-            continue
-        # A cable's stretch between two cables crossing over it is a short piece of its
-        # own: once the class is a cable's, its pieces as wide and at least
-        # ``_PIECE_ASPECT`` times as long are kept.
-        raw = cv2.bitwise_and(_class_mask(hsv, c.cls, False), allowed).view(np.bool_)
-        m, _ = _cable_like(_clean(raw, min_area), min_len, 6.0, max_width, _PIECE_ASPECT,
-                           extra_length_px=0.0)
-        grown = _with_loose(hsv, allowed, c.cls, m, min_area)
-        # a loose class that takes in as much again is the table's colour, not shading
-        out.append(grown if np.count_nonzero(grown) <= 2 * np.count_nonzero(m) else m)
-    rest = standout_mask(img)
-    if out:
-        # the found cables' pixels, their anti-aliased rims and cast shadows
-        found = np.logical_or.reduce(out).view(np.uint8)
-        rest &= ~(cv2.dilate(found, _SQUARE3, iterations=_LIT_REACH_PX) > 0)
-    m, score = _cable_like(_clean(rest, min_area), min_len, 6.0, max_width)
-    share = int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(rest)))
-    return [*out, m] if score > 0 and share >= _MIN_SHARE and _pieces(m) <= _MAX_PIECES \
-        else out
-
-
-def _pieces(mask: BoolArray) -> int:
-    """Return the number of 8-connected components of a (H, W) bool mask."""
-    return int(cv2.connectedComponents(mask.view(np.uint8), connectivity=8)[0]) - 1
-
-
-def standout_mask(image_bgr: UInt8Array, *, cell_px: int = 4,
-                  min_distance: float = 20.0) -> BoolArray:
-    """Return the (H, W) bool pixels of a BGR photo whose colour stands out of the background.
-
-    The background is the CIELAB image median-filtered at 1 / ``cell_px`` scale over a
-    window of 15 % of the image's smaller side (much wider than a cable, so cables crossing
-    in it do not become the background); a pixel is kept when its Lab distance to it passes
-    Otsu's threshold of those distances and ``min_distance``.
-    """
-    hgt, wid = image_bgr.shape[:2]
-    lab = cv2.cvtColor(cv2.medianBlur(image_bgr, 3), cv2.COLOR_BGR2LAB)
-    small = cv2.resize(lab, (max(1, wid // cell_px), max(1, hgt // cell_px)),
-                       interpolation=cv2.INTER_AREA)
-    k = max(3, int(0.15 * min(hgt, wid) / cell_px) | 1)
-    bg = cv2.resize(cv2.medianBlur(small, min(k, 255)), (wid, hgt),
-                    interpolation=cv2.INTER_LINEAR)
-    diff = cv2.absdiff(lab, bg).astype(np.float32)
-    dist = cv2.sqrt(cv2.transform(diff * diff, np.ones((1, 3), np.float32)))
-    d8 = np.clip(dist, 0, 255).astype(np.uint8)
-    otsu, _ = cv2.threshold(d8, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-    out: BoolArray = d8 > max(otsu, min_distance)
-    return out

@@ -16,41 +16,12 @@ from detection.cable import (
     _board_contrast,
     parse_color,
     segment_cable,
-    trace_image,
 )
 from detection.shadows import cast_shadows
 from detection.trace import trace_mask
+from tests.detection.drawing import BLUE, RED, board, curve, draw
 
 FloatArray = npt.NDArray[np.float64]
-T = np.linspace(0.0, 1.0, 1500)
-RED = (40, 40, 210)  # BGR
-BLUE = (200, 90, 30)
-
-
-def curve(phase: float = 0.0, y0: float = 240.0) -> FloatArray:
-    return np.stack([70 + 500 * T, y0 + 90 * np.sin(2 * np.pi * (1.1 * T + phase))], axis=1)
-
-
-def board(seed: int = 3) -> npt.NDArray[np.uint8]:
-    """A grey-beige textured board with dark holes and a white component: no cable colours."""
-    rng = np.random.default_rng(seed)
-    base = np.full((480, 640, 3), (150, 160, 170), np.float64)
-    grain = cv2.GaussianBlur(rng.normal(0, 25, (480, 640)), (0, 0), 2.0)
-    img = base + grain[..., None] + rng.normal(0, 6, (480, 640, 3))
-    out = np.clip(img, 0, 255).astype(np.uint8)
-    for x in range(40, 640, 80):
-        for y in range(40, 480, 80):
-            cv2.circle(out, (x, y), 6, (35, 35, 35), -1)  # holes of the board
-    cv2.rectangle(out, (480, 30), (600, 110), (235, 235, 235), -1)  # a white component
-    return out
-
-
-def draw(img: npt.NDArray[np.uint8], c: FloatArray, bgr: tuple[int, int, int],
-         width: int = 9) -> npt.NDArray[np.bool_]:
-    cv2.polylines(img, [np.round(c).astype(np.int32)], False, bgr, width, cv2.LINE_AA)
-    truth = np.zeros(img.shape[:2], np.uint8)
-    cv2.polylines(truth, [np.round(c).astype(np.int32)], False, 1, width)
-    return truth > 0
 
 
 def iou(a: npt.NDArray[np.bool_], b: npt.NDArray[np.bool_]) -> float:
@@ -114,66 +85,6 @@ def test_exclude_drops_pixels() -> None:
     assert not isinstance(mask, Failure)
     assert not (mask & exclude).any()
     assert iou(mask, truth & ~exclude) > 0.75
-
-
-def test_trace_image_follows_the_cable() -> None:
-    img = board()
-    c = curve()
-    draw(img, c, RED)
-    paths = trace_image(img, "auto")
-    assert len(paths) == 1
-    d, _ = cKDTree(c).query(paths[0].points_px)
-    assert float(d.mean()) < 1.5
-    assert trace_image(board(), "red") == []
-
-
-def _table(bgr: tuple[int, int, int], seed: int = 4) -> npt.NDArray[np.uint8]:
-    """A plain table in one colour, lit unevenly from the left, with sensor noise."""
-    rng = np.random.default_rng(seed)
-    light = 0.75 + 0.35 * np.arange(640) / 640
-    img = np.full((480, 640, 3), bgr, np.float64) * light[None, :, None]
-    return np.clip(img + rng.normal(0, 5, img.shape), 0, 255).astype(np.uint8)
-
-
-def _covers(paths: list[FloatArray], c: FloatArray) -> bool:
-    """Whether one path follows the 12 px wide curve from end to end.
-
-    Within 1.5 px on average and 7 px at most (the drawn line's round caps reach 6 px past
-    the curve's ends), and no point of the curve farther than 8 px from it.
-    """
-    for p in paths:
-        d_path, _ = cKDTree(c).query(p)
-        d_curve, _ = cKDTree(p).query(c)
-        if d_path.mean() < 1.5 and d_path.max() < 7.0 and d_curve.max() < 8.0:
-            return True
-    return False
-
-
-def test_trace_image_traces_cables_of_several_colours() -> None:
-    # Three cables crossing one another: each colour is traced on its own, and the red one's
-    # short stretch between the two crossing over it is kept.
-    img = _table((150, 150, 150))
-    curves = [np.stack([60 + 520 * T, 240 + 120 * np.sin(6 * T)], axis=1),
-              np.stack([320 + 100 * np.sin(5 * T), 30 + 420 * T], axis=1),
-              np.stack([80 + 480 * T, 60 + 380 * T ** 2], axis=1)]
-    for c, bgr in zip(curves, [RED, BLUE, (40, 160, 40)], strict=True):
-        draw(img, c, bgr, width=12)
-    paths = [p.points_px for p in trace_image(img, "auto")]
-    assert len(paths) == 3
-    assert all(_covers(paths, c) for c in curves)
-    assert len(trace_image(img, "blue")) == 1
-
-
-def test_trace_image_finds_a_cable_of_the_tables_hue() -> None:
-    # An orange cable on a brown table: the orange class takes in the whole table, so the
-    # cable is found by its colour standing out of the table's.
-    img = _table((80, 120, 160))
-    c = curve()
-    draw(img, c, (0, 120, 255), width=12)
-    assert trace_image(img, "orange") == []
-    paths = [p.points_px for p in trace_image(img, "auto")]
-    assert len(paths) == 1
-    assert _covers(paths, c)
 
 
 def test_colour_names() -> None:

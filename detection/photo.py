@@ -1,0 +1,134 @@
+"""Trace the cables in any photo (``batch trace IMAGE``): no board, every cable-like colour.
+
+A named colour traces that colour's cables. ``auto`` segments and traces each colour class
+whose pixels are cable-shaped on its own (a crossing of two colours is then no crossing for
+the tracer), and the cable-shaped pixels elsewhere whose colour stands out of the
+background (a cable of the table's own hue, or of no class).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from data.errors import InputError
+from data.types import Centreline, Failure
+from detection.cable import (
+    LIT_REACH_PX,
+    CableColor,
+    cable_like,
+    class_mask,
+    clean_parts,
+    colour_candidates,
+    hsv_image,
+    parse_color,
+    segment_cable,
+    with_loose,
+)
+from detection.trace import PHOTO_MASKS, trace_mask
+
+BoolArray = npt.NDArray[np.bool_]
+UInt8Array = npt.NDArray[np.uint8]
+_SQUARE3 = np.ones((3, 3), np.uint8)
+
+#: ``trace_image`` with ``auto`` traces every colour class whose cable-like pixels come to
+#: this share of the best one's (several cables of different colours in one photo).
+AUTO_SHARE = 0.25
+#: ... and keeps each class's pieces at least this many times as long as wide.
+_PIECE_ASPECT = 2.0
+#: ... of the classes (and the standing-out pixels) at least this share cable-shaped.
+_MIN_SHARE = 0.5
+#: ... and in at most this many pieces (wood grain's streaks are cable-shaped too).
+_MAX_PIECES = 20
+
+
+def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
+    """Segment the cables in a BGR photo and trace them, longest first.
+
+    A named colour traces the cables of that colour. ``auto`` traces each cable-like colour
+    class on its own (a crossing of two colours is then no crossing for the tracer), and
+    the cable-like pixels away from those that stand out of the background by colour
+    (``standout_mask``: a cable of the table's own hue, say orange on wood, or of no
+    class). Returns an empty list when no cable is found.
+    """
+    img = np.asarray(image_bgr)
+    if parse_color(color) is not None:
+        mask = segment_cable(img, color, max_cables=None)
+        masks = [] if isinstance(mask, Failure) else [mask]
+    else:
+        masks = _auto_masks(img)
+    paths = [p for m in masks for p in trace_mask(m, params=PHOTO_MASKS)]
+    return sorted(paths, key=lambda p: -p.length_px)
+
+
+def _auto_masks(img: UInt8Array) -> list[BoolArray]:
+    """Return one mask per cable-like colour class of a photo, and one of the other cables.
+
+    The last holds the cable-like pixels that stand out of the background
+    (``standout_mask``) away from the colour classes' cables: a cable of the table's own hue
+    (orange on wood: the class takes in the table) or of no class.
+    """
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        msg = f"image must be (H, W, 3) uint8 BGR, got shape {img.shape!r} dtype {img.dtype!s}"
+        raise InputError(msg)
+    hgt, wid = img.shape[:2]
+    min_area = max(15, int(2e-5 * hgt * wid))
+    min_len, max_width = 0.1 * min(hgt, wid), 0.08 * min(hgt, wid)
+    hsv = hsv_image(img)
+    allowed = np.ones((hgt, wid), np.uint8)
+    cands = colour_candidates(hsv, allowed, None, min_area, min_len, 6.0, max_width, None)
+    # A class whose pixels are mostly not cable-shaped, or in many pieces, is a texture's
+    cands = [c for c in cands if c.share >= _MIN_SHARE and _pieces(c.mask) <= _MAX_PIECES]
+    colours = [c for c in cands if c.cls is not CableColor.GREY] or cands[:1]
+    out = []
+    for c in colours:
+        if c.score < AUTO_SHARE * colours[0].score:
+            continue
+        # A cable's stretch between two cables crossing over it is a short piece of its
+        # own: once the class is a cable's, its pieces as wide and at least
+        # ``_PIECE_ASPECT`` times as long are kept.
+        raw = cv2.bitwise_and(class_mask(hsv, c.cls, False), allowed).view(np.bool_)
+        m, _ = cable_like(clean_parts(raw, min_area), min_len, 6.0, max_width, _PIECE_ASPECT,
+                           extra_length_px=0.0)
+        grown = with_loose(hsv, allowed, c.cls, m, min_area)
+        # a loose class that takes in as much again is the table's colour, not shading
+        out.append(grown if np.count_nonzero(grown) <= 2 * np.count_nonzero(m) else m)
+    rest = standout_mask(img)
+    if out:
+        # the found cables' pixels, their anti-aliased rims and cast shadows
+        found = np.logical_or.reduce(out).view(np.uint8)
+        rest &= ~(cv2.dilate(found, _SQUARE3, iterations=LIT_REACH_PX) > 0)
+    m, score = cable_like(clean_parts(rest, min_area), min_len, 6.0, max_width)
+    share = int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(rest)))
+    return [*out, m] if score > 0 and share >= _MIN_SHARE and _pieces(m) <= _MAX_PIECES \
+        else out
+
+
+def _pieces(mask: BoolArray) -> int:
+    """Return the number of 8-connected components of a (H, W) bool mask."""
+    return int(cv2.connectedComponents(mask.view(np.uint8), connectivity=8)[0]) - 1
+
+
+def standout_mask(image_bgr: UInt8Array, *, cell_px: int = 4,
+                  min_distance: float = 20.0) -> BoolArray:
+    """Return the (H, W) bool pixels of a BGR photo whose colour stands out of the background.
+
+    The background is the CIELAB image median-filtered at 1 / ``cell_px`` scale over a
+    window of 15 % of the image's smaller side (much wider than a cable, so cables crossing
+    in it do not become the background); a pixel is kept when its Lab distance to it passes
+    Otsu's threshold of those distances and ``min_distance``.
+    """
+    hgt, wid = image_bgr.shape[:2]
+    lab = cv2.cvtColor(cv2.medianBlur(image_bgr, 3), cv2.COLOR_BGR2LAB)
+    small = cv2.resize(lab, (max(1, wid // cell_px), max(1, hgt // cell_px)),
+                       interpolation=cv2.INTER_AREA)
+    k = max(3, int(0.15 * min(hgt, wid) / cell_px) | 1)
+    bg = cv2.resize(cv2.medianBlur(small, min(k, 255)), (wid, hgt),
+                    interpolation=cv2.INTER_LINEAR)
+    diff = cv2.absdiff(lab, bg).astype(np.float32)
+    dist = cv2.sqrt(cv2.transform(diff * diff, np.ones((1, 3), np.float32)))
+    d8 = np.clip(dist, 0, 255).astype(np.uint8)
+    otsu, _ = cv2.threshold(d8, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+    out: BoolArray = d8 > max(otsu, min_distance)
+    return out
