@@ -10,27 +10,21 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-import numpy.typing as npt
 
 from data.errors import InputError
 from data.types import Centreline, Failure
 from detection.cable import (
-    LIT_REACH_PX,
     CableColor,
-    cable_like,
     class_mask,
-    clean_parts,
     colour_candidates,
     hsv_image,
     parse_color,
     segment_cable,
     with_loose,
 )
+from detection.contrast import LIT_REACH_PX
+from detection.pieces import SQUARE3, BoolArray, UInt8Array, cable_like, clean_parts
 from detection.trace import PHOTO_MASKS, trace_mask
-
-BoolArray = npt.NDArray[np.bool_]
-UInt8Array = npt.NDArray[np.uint8]
-_SQUARE3 = np.ones((3, 3), np.uint8)
 
 #: ``trace_image`` with ``auto`` traces every colour class whose cable-like pixels come to
 #: this share of the best one's (several cables of different colours in one photo).
@@ -98,7 +92,7 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
     if out:
         # the found cables' pixels, their anti-aliased rims and cast shadows
         found = np.logical_or.reduce(out).view(np.uint8)
-        rest &= ~(cv2.dilate(found, _SQUARE3, iterations=LIT_REACH_PX) > 0)
+        rest &= ~(cv2.dilate(found, SQUARE3, iterations=LIT_REACH_PX) > 0)
     m, score = cable_like(clean_parts(rest, min_area), min_len, 6.0, max_width)
     share = int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(rest)))
     return [*out, m] if score > 0 and share >= _MIN_SHARE and _pieces(m) <= _MAX_PIECES \

@@ -18,7 +18,8 @@ import numpy.typing as npt
 from skimage.graph import route_through_array
 
 from data.types import BoardPose, Layout
-from detection.cable import color_mask, contrast_mask, parse_color
+from detection.cable import color_mask, parse_color
+from detection.contrast import contrast_mask
 
 FloatArray = npt.NDArray[np.float64]
 U8Image = npt.NDArray[np.uint8]

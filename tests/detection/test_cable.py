@@ -13,10 +13,10 @@ from data.render import cable_shadow, draw_cable
 from data.types import Failure, FailureReason
 from detection.cable import (
     CableColor,
-    _board_contrast,
     parse_color,
     segment_cable,
 )
+from detection.contrast import board_contrast
 from detection.shadows import cast_shadows
 from detection.trace import trace_mask
 from tests.detection.drawing import BLUE, RED, board, curve, draw
@@ -229,7 +229,7 @@ def test_cast_shadows_are_cut_off_the_cable() -> None:
     right = np.stack([np.linspace(400, 520, 200), 310 - 60 * np.linspace(0, 1, 200) ** 2],
                      axis=1)
     truth = draw_shaded(img, left, (240, 240, 238)) | draw_shaded(img, right, (240, 240, 238))
-    dark, _ = _board_contrast(img, exclude, 0.13, 4)
+    dark, _ = board_contrast(img, exclude, 0.13, 4)
     cast, _ = cast_shadows(dark < -20, exclude)
     band = np.zeros(img.shape[:2], np.bool_)
     band[326:334, 220:380] = True  # the clip's shadow beyond the grown clip, off the cable
