@@ -189,10 +189,8 @@ def segment_cable(
     The colour class's pixels (``color_mask``) are cleaned and filtered by shape
     (``cable_like``); the loose window's pieces touching what is kept are added
     (hysteresis: shaded and glossy stretches). ``contrast=True`` takes the pixels that stand
-    out of the background (``contrast_mask``) instead of a colour class: for a white, grey or
-    black cable on a light board. A light one with a piece beside it too wide for a cable
-    (a loop its shadow fills, ``_wide_neighbour``) is its top's bright ridge instead
-    (``_ridge_mask``), which keeps the loop a ring.
+    out of the background instead of a colour class (``detection.contrast``): for a white,
+    grey or black cable on a light board.
 
     Args:
         color: a ``CableColor`` name, ``"#rrggbb"``, or ``"auto"`` (the most cable-like
@@ -209,7 +207,8 @@ def segment_cable(
         count_paths: with ``max_cables``, also trace the mask and count the long paths (a
             second 10-20 ms); False checks the colour classes only.
         recentre: with ``contrast``, move the mask (the cable's dark side and shadow) towards
-            the light, onto the cable (``_recentre``); False leaves it where it is found.
+            the light, onto the cable (``contrast._recentre``); False leaves it where it is
+            found.
 
     Returns:
         The mask, or a Failure: NO_CABLE when nothing cable-like is there, AMBIGUOUS_CABLE.
@@ -236,7 +235,7 @@ def segment_cable(
     # 1 where the cable may be: and-ed with a class's 0 / 255 mask it gives a 0 / 1 bool one
     allowed = np.logical_not(drop).view(np.uint8)
     cands = colour_candidates(hsv, allowed, target, min_area, min_len, min_aspect, max_width,
-                               extra_aspect)
+                              extra_aspect)
     if not cands:
         what = "any colour" if target is None else repr(color)
         return Failure(FailureReason.NO_CABLE, f"no cable-like region of {what}")
@@ -278,7 +277,7 @@ def colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
     for cls in classes:
         raw = cv2.bitwise_and(class_mask(hsv, cls, False), allowed).view(np.bool_)
         m, score = cable_like(clean_parts(raw, min_area), min_len, min_aspect, max_width,
-                               extra_aspect)
+                              extra_aspect)
         if score > 0:
             cands.append(_Candidate(cls, m, score,
                                     int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(raw)))))
@@ -299,7 +298,7 @@ def with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int
     if win is None:
         return mask
     loose = clean_parts(cv2.bitwise_and(class_mask(hsv[win], cls, True),
-                                   allowed[win]).view(np.bool_), min_area).mask()
+                                        allowed[win]).view(np.bool_), min_area).mask()
     mask = mask.copy()
     mask[win] = grow(mask[win], loose)
     return mask

@@ -69,7 +69,7 @@ def segment_by_contrast(img: UInt8Array, drop: BoolArray, color: str, *, light: 
     parts = clean_parts(raw, min_area)
     _drop_shadows(parts, lit, drop)
     m, score = cable_like(parts, min_len, min_aspect, max_width, extra_aspect,
-                           joint_outline=True)
+                          joint_outline=True)
     if score <= 0:
         return Failure(FailureReason.NO_CABLE, f"no cable-like region of {color!r} "
                                                "standing out of the background")
@@ -89,7 +89,7 @@ def segment_by_contrast(img: UInt8Array, drop: BoolArray, color: str, *, light: 
 
 
 def board_contrast(image_bgr: UInt8Array, exclude: BoolArray | None, min_contrast: float,
-                    cell_px: int) -> tuple[npt.NDArray[np.int16], npt.NDArray[np.int16]]:
+                   cell_px: int) -> tuple[npt.NDArray[np.int16], npt.NDArray[np.int16]]:
     """Return (H, W) int16 grey level minus the board's, and the threshold of standing out.
 
     The board's grey level is median-filtered at 1 / ``cell_px`` scale over a window wider

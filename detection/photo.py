@@ -84,7 +84,7 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
         # ``_PIECE_ASPECT`` times as long are kept.
         raw = cv2.bitwise_and(class_mask(hsv, c.cls, False), allowed).view(np.bool_)
         m, _ = cable_like(clean_parts(raw, min_area), min_len, 6.0, max_width, _PIECE_ASPECT,
-                           extra_length_px=0.0)
+                          extra_length_px=0.0)
         grown = with_loose(hsv, allowed, c.cls, m, min_area)
         # a loose class that takes in as much again is the table's colour, not shading
         out.append(grown if np.count_nonzero(grown) <= 2 * np.count_nonzero(m) else m)

@@ -104,8 +104,8 @@ def cable_like(
         return parts.mask(keep), 0.0
     # A pixel's nearest background pixel is never beyond its component's ring of background:
     # the box holds it, and the specks left in do not change it.
-    widths = piece_widths(parts, np.asarray(cv2.distanceTransform(parts.closed, cv2.DIST_L2, 3),
-                                             np.float32))
+    dt = np.asarray(cv2.distanceTransform(parts.closed, cv2.DIST_L2, 3), np.float32)
+    widths = piece_widths(parts, dt)
     lengths = np.zeros(n)
     for k in np.flatnonzero(parts.kept).tolist():
         x, y, bw, bh, area = (int(v) for v in parts.stats[k])
