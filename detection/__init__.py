@@ -1,16 +1,19 @@
 """From an image to the board's pose, its layout and the cable's centreline.
 
 ``image`` checks frames, ``board`` finds the board's quadrilateral, ``layout`` detects its
-rectangular and elliptical components, ``cable`` segments the cable, ``skeleton``,
-``crossings`` (with the bending costs of ``bending``) and ``trace`` order its skeleton into
-centrelines, and ``pipeline`` runs them per frame (:class:`Detector`).
+rectangular and elliptical components, ``cable`` segments the cable by colour (``contrast``
+a light one by its shading, ``pieces`` the shape filters), ``skeleton``, ``crossings`` (with
+the bending costs of ``bending`` and the shared lanes of ``lanes``) and ``trace`` order its
+skeleton into centrelines, ``pipeline`` runs them per frame (:class:`Detector`), and
+``photo`` traces the cables of any photo without a board (:func:`trace_image`).
 """
 
 from detection.board import find_board
 from detection.image import check_image
 from detection.layout import detect_layout, detect_layout_free
+from detection.photo import trace_image
 from detection.pipeline import Detector
 from detection.trace import trace_mask
 
 __all__ = ["Detector", "check_image", "detect_layout", "detect_layout_free", "find_board",
-           "trace_mask"]
+           "trace_image", "trace_mask"]
