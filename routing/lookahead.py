@@ -7,7 +7,8 @@ only when the cable between it and the pick is long enough to reach the place po
 offers multi-edit candidates (drag a free cable end to the goal's end; move a whole wrong
 stretch between two fixed points at once; put the cable's point at 1/4, 1/2, 3/4 of its
 length onto the goal path's point at the same fraction; lead a free end through a tunnel the
-goal passes and the cable misses; lead a free end along the whole goal path, a *lay*),
+goal passes and the cable misses; lead a free end along the whole goal path, a *lay*, or,
+near the goal, along the goal path from the last matched element, a *finish*),
 predicts each candidate's resulting cable with a model (``routing.predict``: a mis-set cable
 simulation; the world's own physics; a rope model of the board geometry; or
 follow-the-leader on the polyline), encodes the prediction and executes the candidate whose
@@ -57,7 +58,9 @@ class Move:
             ``"match"`` (a cable point put on the goal path's point at the same arc fraction),
             ``"thread"`` (a free end led through a tunnel, :func:`thread_move`), ``"lay"``
             (a free end led along the whole goal path, :func:`lay_moves`), ``"lay-start"``
-            (an end put at its goal end before a lay, :func:`lay_step`).
+            (an end put at its goal end before a lay, :func:`lay_step`), ``"finish"`` (a
+            wrong end led along the goal path from the last matched element,
+            :func:`finish_moves`).
         edit: the plan edit's kind (``"replace"``, ``"remove"``, ``"insert"``) or ``"multi"``.
         via_mm: (x, y) mm points the carry passes through on its way to the place point.
     """
@@ -326,6 +329,55 @@ def multi_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     return out
 
 
+#: At or below this plan cost, :func:`finish_moves` are offered (near the goal: a wrong end
+#: dragged straight to its goal end cuts across the components its goal part wraps).
+FINISH_COST = 5.0
+
+
+def finish_moves(graph: RegionGraph, plan: Plan, current: Encoding,
+                 goal: Encoding) -> list[Move]:
+    """Return moves that lay a wrong end again from its last matched element.
+
+    When the edits lie beyond an unbroken run of matches from one end, the cable's end beyond
+    them is led along the goal path from that run's last element to the goal's end (a lay of
+    the wrong part only), with the cable held at that element or not.
+    """
+    goal_seq = plan.matched_goal
+    _, _, ops = align(plan.current, goal_seq, tunnel_min=graph.n_regions, bidirectional=False)
+    rows = ops.tolist()
+    wrong = [k for k, r in enumerate(rows) if r[0] != 0]
+    if not wrong:
+        return []
+    gpath, gspans = _goal_path(plan, goal)
+    cpath, cspans = current.path_mm, current.spans_mm
+    c_len, g_len = float(arc_lengths(cpath)[-1]), float(arc_lengths(gpath)[-1])
+    out: list[Move] = []
+    # per side: the cable and goal paths from the good end, the cable's arc span of the good
+    # run's last element and the goal's arc of its middle
+    sides = []
+    if wrong[0] > 0:  # a good head: re-lay the tail end
+        _, i, j, _ = rows[wrong[0] - 1]
+        sides.append((cpath, gpath, (float(cspans[i, 0]), float(cspans[i, 1])),
+                      float(gspans[j].mean())))
+    if wrong[-1] < len(rows) - 1:  # a good tail: re-lay the head end
+        _, i, j, _ = rows[wrong[-1] + 1]
+        sides.append((cpath[::-1].copy(), gpath[::-1].copy(),
+                      (c_len - float(cspans[i, 1]), c_len - float(cspans[i, 0])),
+                      g_len - float(gspans[j].mean())))
+    for cp, gp, (lo, hi), s_g in sides:
+        # held where the goal has the element's middle, if the cable's element is there:
+        # the cable beyond the hold is then as long as the goal's part it is laid along
+        s_c = min(max(s_g, lo), hi)
+        hold = _point(cp, s_c)
+        pick = _point(cp, c_len - END_GRASP_MM)
+        stop = min(g_len - END_GRASP_MM, s_g + (c_len - s_c) - LAY_SLACK_MM)
+        via = _points(gp, np.arange(s_g + LAY_STEP_MM, stop - LAY_STEP_MM, LAY_STEP_MM))
+        place = _point(gp, stop)
+        out.append(Move(pick, place, (hold,), "finish", "multi", via))
+        out.append(Move(pick, place, (), "finish", "multi", via))
+    return out
+
+
 #: Weight (per mm of mean distance to the goal path) of the shape term that breaks ties
 #: between candidates predicted to leave the same edit cost.
 SHAPE_WEIGHT = 1.0 / 1000.0
@@ -380,8 +432,9 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
 
     Plan actions 2 to ``PLAN_CANDIDATES`` (with reachable holds), :func:`thread_move` with
     each lead of ``THREAD_LEADS_MM``, the
-    end drags and stretch moves of :func:`multi_moves`, :func:`lay_moves`, and
-    :func:`correspondence_moves` without holds.
+    end drags and stretch moves of :func:`multi_moves`, :func:`lay_moves`,
+    :func:`correspondence_moves` without holds, and at a plan cost of at most
+    ``FINISH_COST`` :func:`finish_moves`.
     """
     cands = paper_moves(plan, current)[1:PLAN_CANDIDATES]
     for lead in THREAD_LEADS_MM:
@@ -390,6 +443,8 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     cands += multi_moves(graph, plan, current, goal)
     cands += lay_moves(plan, current, goal)
     cands += [m for m in correspondence_moves(plan, current, goal) if not m.holds_mm]
+    if plan.cost <= FINISH_COST:
+        cands += finish_moves(graph, plan, current, goal)
     return cands
 
 
@@ -405,6 +460,8 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     by order (the paper's move first). When no candidate is predicted to lower the cost, the
     paper's move. Moves already seen to change nothing are skipped, and so are the moves
     whose ``place_key`` is in ``tabu``; a move predicted to reach the goal is taken at once.
+    At a plan cost of at most ``ANCHOR_COST``, each move is scored first with the cable held
+    in the goal tunnels it runs through (:func:`anchored`), then as it is.
 
     Args:
         predict: the model of a move's result; default :func:`predict_path` (geometric,
@@ -423,6 +480,9 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     seen: set[tuple[int, ...]] = set(failed)
     cands = [m for m in [first, *candidate_moves(graph, plan, current, goal)]
              if m.place_key() not in tabu]
+    anchors = tunnel_anchors(graph, current, goal) if plan.cost <= ANCHOR_COST else ()
+    if anchors:  # each move also with a goal tunnel held, that one first (ties, fallback)
+        cands = [v for m in cands for v in (anchored(m, anchors, current), m) if v is not None]
     fallback = cands[0] if cands else first
     best = Choice(fallback, plan.cost, 0)
     best_score = math.inf
@@ -445,3 +505,36 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     if best.predicted_cost >= plan.cost:  # nothing is predicted to help: the paper's move
         best = Choice(fallback, plan.cost, 0)
     return Choice(best.move, best.predicted_cost, n)
+
+
+#: At or below this plan cost, every move is offered also with the cable held inside the goal
+#: tunnels it already runs through (:func:`tunnel_anchors`): near the goal the long runs
+#: start with a move that pulls the cable out of a goal tunnel (cost +15-25), which the
+#: model does not foresee.
+ANCHOR_COST = 8.0
+#: Most points held during one move.
+MAX_HOLDS = 2
+
+
+def tunnel_anchors(graph: RegionGraph, current: Encoding, goal: Encoding) -> tuple[XY, ...]:
+    """Return the cable's points (mm) midway through each goal tunnel it runs through."""
+    want = {graph.tunnel(v).component_id for v in goal.sequence if graph.is_tunnel(v)}
+    seq, spans = current.sequence, current.spans_mm
+    out = []
+    for k in range(len(seq) - 1):
+        a, b = seq[k], seq[k + 1]
+        if graph.is_tunnel(a) and graph.tunnel(a).twin == b \
+                and graph.tunnel(a).component_id in want:
+            out.append(current.point_at(0.5 * (float(spans[k, 0]) + float(spans[k + 1, 1]))))
+    return tuple(out)
+
+
+def anchored(move: Move, anchors: tuple[XY, ...], current: Encoding) -> Move | None:
+    """Return ``move`` with the reachable ``anchors`` held too (None when none is added)."""
+    free = [a for a in anchors if all(math.dist(a, h) > TABU_MM for h in move.holds_mm)]
+    add = reachable_holds(current.path_mm, move.pick_mm, move.place_mm, free, current.arc_mm)
+    add = add[:MAX_HOLDS - len(move.holds_mm)]
+    if not add or math.dist(move.pick_mm, add[0]) < TABU_MM:
+        return None
+    return Move(move.pick_mm, move.place_mm, (*move.holds_mm, *add), move.label, move.edit,
+                move.via_mm)

@@ -14,16 +14,20 @@ from routing.graph import build_graph
 from routing.lookahead import (
     THREAD_LEADS_MM,
     Move,
+    anchored,
     arc_position,
     choose_move,
     correspondence_moves,
+    finish_moves,
     lay_moves,
     lay_step,
+    multi_moves,
     next_paper_move,
     paper_moves,
     reachable_holds,
     shape_distance,
     thread_move,
+    tunnel_anchors,
 )
 from routing.planner import plan
 from routing.predict import (
@@ -324,3 +328,75 @@ def test_the_lay_routine_puts_an_end_in_place_then_lays() -> None:
         assert m.place_key() not in tabu
         tabu.add(m.place_key())
     assert len(tabu) == 2  # one per end: then the caller takes the paper's moves
+
+
+def test_a_finish_move_lays_a_wrong_tail_again_from_the_last_matched_element() -> None:
+    # The goal passes over one peg and under the next; the cable follows it over the first
+    # and then runs straight off: only its tail is wrong. Dragging the end to the goal's end
+    # or one plan edit leaves it on the wrong side of the second peg; led along the goal
+    # path from the last matched element, the tail wraps under it.
+    pegs = [{"id": f"P{k}", "kind": "peg", "shape": {"circle": {"center": [x, 100],
+                                                                 "radius": 8}}}
+            for k, x in enumerate((60, 120))]
+    g = build_graph(board_from_dict({"name": "t", "width_mm": 200, "height_mm": 200,
+                                     "components": pegs}))
+    over, under = np.linspace(math.pi, 0, 30)[1:], np.linspace(math.pi, 2 * math.pi, 30)[1:]
+    goal_path = resample_path(np.concatenate([
+        [[30.0, 40.0]], np.stack([60 + 30 * np.cos(over), 100 + 30 * np.sin(over)], axis=1),
+        np.stack([120 + 30 * np.cos(under), 100 + 30 * np.sin(under)], axis=1),
+        [[150.0, 160.0]]]), 80)
+    head = goal_path[:30]
+    rest = float(arc_lengths(goal_path)[-1] - arc_lengths(head)[-1])
+    tail = head[-1] + np.outer(np.linspace(0.0, rest, 30)[1:], (0.5, math.sqrt(0.75)))
+    sim = CableSim(g.board, resample_path(np.concatenate([head, tail]), 60), seed=0)
+    cur, goal = encode_path(g, sim.path_mm()), encode_path(g, goal_path)
+    p = plan(g, cur, goal)
+    assert p.cost == 3.0
+    moves = finish_moves(g, p, cur, goal)
+    held = [m for m in moves if m.holds_mm and m.via_mm]
+    assert len(held) == 1
+    assert math.dist(held[0].pick_mm, tuple(cur.path_mm[-1])) < 6.0  # the wrong end leads
+    assert min(math.dist(v, (120.0, 70.0)) for v in held[0].via_mm) < 8.0  # under peg 2
+    for m in (next_paper_move(p, cur), *(m for m in multi_moves(g, p, cur, goal)
+                                          if m.label == "end")):
+        assert m is not None
+        other = CableSim(g.board, sim.path_mm(), seed=0)
+        other.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm))
+        assert plan(g, encode_path(g, other.path_mm()), goal).cost >= 1.0
+    choice = choose_move(g, p, cur, goal, predict=PhysicsPredictor(g.board))
+    assert choice is not None
+    assert choice.move.label == "finish"  # the mis-set model sees it too
+    m = choice.move
+    sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm), via_mm=list(m.via_mm))
+    assert plan(g, encode_path(g, sim.path_mm()), goal).done
+
+
+def test_near_the_goal_the_cable_is_held_inside_the_goal_tunnel_it_runs_through() -> None:
+    # Threaded through the clip, one edit from the goal: every move is offered with the
+    # cable held in the tunnel as well, that one first, so a model that foresees nothing
+    # (here: no move changes the cable) falls back on the paper's move with the hold.
+    g = _clip_graph(300.0)
+    sim = CableSim(g.board, resample_path(np.array([[65.0, 100.0], [265.0, 100.0]]), 41),
+                   seed=0)
+    goal = encode_path(g, resample_path(np.array([[65.0, 100.0], [150.0, 100.0],
+                                                  [150.0, 190.0], [125.0, 190.0]]), 41))
+    cur = encode_path(g, sim.path_mm())
+    p = plan(g, cur, goal)
+    assert p.cost == 1.0
+    assert sim.threaded_tunnels() == ("C01",)
+    anchors = tunnel_anchors(g, cur, goal)
+    assert len(anchors) == 1
+    assert math.dist(anchors[0], (100.0, 100.0)) < 3.0  # midway through the tunnel
+    assert tunnel_anchors(g, cur, encode_path(g, _line(180.0))) == ()  # not a goal tunnel
+    paper = next_paper_move(p, cur)
+    assert paper is not None
+    # a hold the cable cannot reach from the pick is not added
+    assert anchored(Move((180.0, 100.0), (150.0, 190.0), ()), anchors, cur) is None
+    choice = choose_move(g, p, cur, goal, predict=lambda path, move: path)
+    assert choice is not None
+    assert choice.move == anchored(paper, anchors, cur)
+    assert choice.move.holds_mm == (*paper.holds_mm, anchors[0])
+    m = choice.move
+    sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm), via_mm=list(m.via_mm))
+    assert plan(g, encode_path(g, sim.path_mm()), goal).done
+    assert sim.threaded_tunnels() == ("C01",)
