@@ -8,7 +8,7 @@ import numpy as np
 
 from data.board import board_from_dict
 from data.sim import CableSim
-from data.types import RegionGraph
+from data.types import Encoding, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.lookahead import (
@@ -265,6 +265,14 @@ def test_a_move_in_the_tabu_of_a_state_is_not_chosen_again() -> None:
     assert moved.key() != first.move.key()
 
 
+def _cost_after(g: RegionGraph, path: np.ndarray, move: Move, goal: Encoding) -> float:
+    """Return the plan cost left after executing ``move`` in a fresh simulation of ``path``."""
+    sim = CableSim(g.board, path, seed=0)
+    sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm),
+                   via_mm=list(move.via_mm))
+    return plan(g, encode_path(g, sim.path_mm()), goal).cost
+
+
 def _over_the_peg() -> tuple[RegionGraph, np.ndarray, float]:
     """Return a board with a peg and a goal path that goes up, over it and down again."""
     g = _graph(100.0, 160.0)
@@ -292,9 +300,7 @@ def test_a_lay_move_wraps_a_peg_in_one_action_where_one_edit_does_not() -> None:
     assert min(math.dist(v, (100.0, 135.0)) for v in held.via_mm) < 8.0  # over the peg
     paper = next_paper_move(p, cur)
     assert paper is not None
-    one_edit = CableSim(g.board, sim.path_mm(), seed=0)
-    one_edit.pick_place(paper.pick_mm, paper.place_mm, fixed_mm=list(paper.holds_mm))
-    assert plan(g, encode_path(g, one_edit.path_mm()), goal).cost >= 1.0
+    assert _cost_after(g, sim.path_mm(), paper, goal) >= 1.0
     choice = choose_move(g, p, cur, goal, predict=PhysicsPredictor(g.board))
     assert choice is not None
     assert choice.move == held  # the mis-set model sees it too
@@ -360,9 +366,7 @@ def test_a_finish_move_lays_a_wrong_tail_again_from_the_last_matched_element() -
     for m in (next_paper_move(p, cur), *(m for m in multi_moves(g, p, cur, goal)
                                           if m.label == "end")):
         assert m is not None
-        other = CableSim(g.board, sim.path_mm(), seed=0)
-        other.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm))
-        assert plan(g, encode_path(g, other.path_mm()), goal).cost >= 1.0
+        assert _cost_after(g, sim.path_mm(), m, goal) >= 1.0
     choice = choose_move(g, p, cur, goal, predict=PhysicsPredictor(g.board))
     assert choice is not None
     assert choice.move.label == "finish"  # the mis-set model sees it too
