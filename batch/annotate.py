@@ -36,8 +36,9 @@ from data.errors import InputError
 from data.synth import project_ellipse
 from data.types import Failure, FailureReason, FrameDetection, Layout
 from detection.board import find_board, find_board_quad
+from detection.image import scale_layout, scale_pose, work_frame
 from detection.layout import detect_layout
-from detection.pipeline import Detector, scale_layout, scale_pose, work_frame
+from detection.pipeline import Detector
 from routing.encode import encode_path
 from routing.graph import build_graph
 

@@ -2,18 +2,20 @@
 
 A frame can arrive grayscale, 16-bit, with alpha or as floats; these are converted. Frames that
 no later stage can use (too small, too large, blank, of the wrong shape or dtype) give a
-``Failure`` with a typed reason instead of an exception.
+``Failure`` with a typed reason instead of an exception. A frame larger than the stages were
+set for is shrunk to the working size (:func:`work_frame`) and the results scaled back.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import cv2
 import numpy as np
 import numpy.typing as npt
 
-from data.types import Failure, FailureReason
+from data.types import BoardPose, Failure, FailureReason, Layout
 
 U8Image = npt.NDArray[np.uint8]
 
@@ -92,3 +94,37 @@ def _to_uint8(img: npt.NDArray[Any]) -> U8Image | Failure:
         scale = 255.0 if float(f64.max()) <= 1.0 else 1.0
         return np.clip(f64 * scale + 0.5, 0, 255).astype(np.uint8)
     return Failure(FailureReason.BAD_IMAGE, f"unsupported dtype {dt!r}")
+
+
+#: Frames are detected at most this large (longest side, px): the scale the stages' pixel
+#: parameters were set at. A larger frame (a phone's 4000 x 3000 photo) is shrunk to it and
+#: the results are given in its own pixels; at three times this size the board's sides
+#: were not found in half the rendered frames.
+WORK_SIDE_PX = 1280
+
+
+def work_frame(img: U8Image) -> tuple[U8Image, float]:
+    """Return a (H, W, 3) uint8 frame at the working size, and its pixels' size in the frame's.
+
+    Frames whose longest side is at most ``WORK_SIDE_PX`` are returned as they are (scale 1).
+    """
+    h, w = img.shape[:2]
+    if max(h, w) <= WORK_SIDE_PX:
+        return img, 1.0
+    k = WORK_SIDE_PX / max(h, w)
+    small = np.asarray(cv2.resize(img, (round(w * k), round(h * k)),
+                                  interpolation=cv2.INTER_AREA), np.uint8)
+    return small, w / small.shape[1]
+
+
+def scale_pose(pose: BoardPose, s: float) -> BoardPose:
+    """Return the pose in pixels ``s`` times as large (``work_frame``'s scale back)."""
+    if s == 1.0:
+        return pose
+    return BoardPose(corners_px=pose.corners_px * s,
+                     H_mm_to_px=np.diag([s, s, 1.0]) @ pose.H_mm_to_px)
+
+
+def scale_layout(layout: Layout, s: float) -> Layout:
+    """Return the layout with its pose in pixels ``s`` times as large."""
+    return layout if s == 1.0 else replace(layout, pose=scale_pose(layout.pose, s))

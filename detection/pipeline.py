@@ -33,7 +33,7 @@ from detection.board import (
     track_board_quad,
 )
 from detection.cable import CableColor, color_mask, parse_color, segment_cable
-from detection.image import check_image
+from detection.image import check_image, scale_layout, scale_pose, work_frame
 from detection.layout import (
     DetectedShape,
     detect_components,
@@ -145,40 +145,6 @@ class _Cache:
 
 def _ms(t0: int) -> float:
     return (time.perf_counter_ns() - t0) / 1e6
-
-
-#: Frames are detected at most this large (longest side, px): the scale the stages' pixel
-#: parameters were set at. A larger frame (a phone's 4000 x 3000 photo) is shrunk to it and
-#: the results are given in its own pixels; at three times this size the board's sides
-#: were not found in half the rendered frames.
-WORK_SIDE_PX = 1280
-
-
-def work_frame(img: U8Image) -> tuple[U8Image, float]:
-    """Return a (H, W, 3) uint8 frame at the working size, and its pixels' size in the frame's.
-
-    Frames whose longest side is at most ``WORK_SIDE_PX`` are returned as they are (scale 1).
-    """
-    h, w = img.shape[:2]
-    if max(h, w) <= WORK_SIDE_PX:
-        return img, 1.0
-    k = WORK_SIDE_PX / max(h, w)
-    small = np.asarray(cv2.resize(img, (round(w * k), round(h * k)),
-                                  interpolation=cv2.INTER_AREA), np.uint8)
-    return small, w / small.shape[1]
-
-
-def scale_pose(pose: BoardPose, s: float) -> BoardPose:
-    """Return the pose in pixels ``s`` times as large (``work_frame``'s scale back)."""
-    if s == 1.0:
-        return pose
-    return BoardPose(corners_px=pose.corners_px * s,
-                     H_mm_to_px=np.diag([s, s, 1.0]) @ pose.H_mm_to_px)
-
-
-def scale_layout(layout: Layout, s: float) -> Layout:
-    """Return the layout with its pose in pixels ``s`` times as large."""
-    return layout if s == 1.0 else replace(layout, pose=scale_pose(layout.pose, s))
 
 
 class Detector:
@@ -455,7 +421,7 @@ class Detector:
             The detection, with the cable's ``points_mm`` in the board frame and per-stage
             ``times_ms`` ("check", "board", "layout", "cable", "path", "total"), or a Failure
             (bad image, NO_BOARD, LAYOUT_MISMATCH, NO_CABLE, AMBIGUOUS_CABLE,
-            CABLE_OFF_BOARD). A frame larger than ``WORK_SIDE_PX`` is detected shrunk to it;
+            CABLE_OFF_BOARD). A frame larger than ``image.WORK_SIDE_PX`` is detected shrunk to it;
             the pixels returned are the frame's own.
         """
         times: dict[str, float] = {}
