@@ -20,7 +20,7 @@ import numpy as np
 from data.errors import InputError
 from data.types import Failure, FailureReason
 from detection.contrast import segment_by_contrast
-from detection.pieces import BoolArray, UInt8Array, cable_like, clean_parts, grow, window
+from detection.pieces import BoolArray, Parts, UInt8Array, cable_like, clean_parts, grow, window
 from detection.trace import PHOTO_MASKS, trace_mask
 
 
@@ -68,6 +68,7 @@ class _Candidate:
     mask: BoolArray
     score: float  # estimated length of the cable-like components, px
     share: float  # the cable-like components' share of the class's pixels
+    parts: Parts  # the class's cleaned pieces, for filtering again by other rules
 
 
 def parse_color(color: str) -> CableColor | tuple[int, int, int] | None:
@@ -216,10 +217,7 @@ def segment_cable(
     Raises:
         InputError: for a bad image or colour.
     """
-    img = np.asarray(image_bgr)
-    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-        msg = f"image must be (H, W, 3) uint8 BGR, got shape {img.shape!r} dtype {img.dtype!s}"
-        raise InputError(msg)
+    img = bgr_image(image_bgr)
     target = parse_color(color)
     hgt, wid = img.shape[:2]
     min_len = 0.1 * min(hgt, wid) if min_length_px is None else min_length_px
@@ -258,6 +256,19 @@ def segment_cable(
     return mask
 
 
+def bgr_image(image: UInt8Array) -> UInt8Array:
+    """Return the image as an array, checked to be (H, W, 3) uint8 BGR.
+
+    Raises:
+        InputError: naming the shape and dtype it has instead.
+    """
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        msg = f"image must be (H, W, 3) uint8 BGR, got shape {img.shape!r} dtype {img.dtype!s}"
+        raise InputError(msg)
+    return img
+
+
 def hsv_image(img: UInt8Array) -> UInt8Array:
     """Return the (H, W, 3) uint8 HSV of a BGR image, median-blurred (sensor noise) first."""
     return np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
@@ -276,11 +287,11 @@ def colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
     cands = []
     for cls in classes:
         raw = cv2.bitwise_and(class_mask(hsv, cls, False), allowed).view(np.bool_)
-        m, score = cable_like(clean_parts(raw, min_area), min_len, min_aspect, max_width,
-                              extra_aspect)
+        parts = clean_parts(raw, min_area)
+        m, score = cable_like(parts, min_len, min_aspect, max_width, extra_aspect)
         if score > 0:
-            cands.append(_Candidate(cls, m, score,
-                                    int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(raw)))))
+            share = int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(raw)))
+            cands.append(_Candidate(cls, m, score, share, parts))
     cands.sort(key=lambda c: -c.score * (0.5 if c.cls is CableColor.GREY else 1.0))
     return cands
 

@@ -11,11 +11,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from data.errors import InputError
 from data.types import Centreline, Failure
 from detection.cable import (
     CableColor,
-    class_mask,
+    bgr_image,
     colour_candidates,
     hsv_image,
     parse_color,
@@ -63,9 +62,7 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
     (``standout_mask``) away from the colour classes' cables: a cable of the table's own hue
     (orange on wood: the class takes in the table) or of no class.
     """
-    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-        msg = f"image must be (H, W, 3) uint8 BGR, got shape {img.shape!r} dtype {img.dtype!s}"
-        raise InputError(msg)
+    img = bgr_image(img)
     hgt, wid = img.shape[:2]
     min_area = max(15, int(2e-5 * hgt * wid))
     min_len, max_width = 0.1 * min(hgt, wid), 0.08 * min(hgt, wid)
@@ -82,8 +79,7 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
         # A cable's stretch between two cables crossing over it is a short piece of its
         # own: once the class is a cable's, its pieces as wide and at least
         # ``_PIECE_ASPECT`` times as long are kept.
-        raw = cv2.bitwise_and(class_mask(hsv, c.cls, False), allowed).view(np.bool_)
-        m, _ = cable_like(clean_parts(raw, min_area), min_len, 6.0, max_width, _PIECE_ASPECT,
+        m, _ = cable_like(c.parts, min_len, 6.0, max_width, _PIECE_ASPECT,
                           extra_length_px=0.0)
         grown = with_loose(hsv, allowed, c.cls, m, min_area)
         # a loose class that takes in as much again is the table's colour, not shading

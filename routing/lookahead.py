@@ -287,13 +287,18 @@ def _points(path: FloatArray, s: FloatArray) -> tuple[XY, ...]:
                      np.interp(s, cum, path[:, 1]).tolist(), strict=True))
 
 
+def _plan_ops(graph: RegionGraph, plan: Plan) -> list[list[int]]:
+    """Return the plan's edit operations (op, i, j, ...) against the goal as matched."""
+    _, _, ops = align(plan.current, plan.matched_goal, tunnel_min=graph.n_regions,
+                      bidirectional=False)
+    rows: list[list[int]] = ops.tolist()
+    return rows
+
+
 def multi_moves(graph: RegionGraph, plan: Plan, current: Encoding,
                 goal: Encoding) -> list[Move]:
     """Return the multi-edit candidates: end drags and whole-stretch moves."""
-    _, _, ops = align(plan.current, plan.goal, tunnel_min=graph.n_regions,
-                      bidirectional=False) if not plan.reversed else \
-        align(plan.current, plan.goal[::-1], tunnel_min=graph.n_regions, bidirectional=False)
-    matched = [(int(i), int(j)) for op, i, j, _ in ops.tolist() if op == 0]
+    matched = [(int(i), int(j)) for op, i, j, _ in _plan_ops(graph, plan) if op == 0]
     gpath, gspans = _goal_path(plan, goal)
     cpath, cspans = current.path_mm, current.spans_mm
     c_len, g_len = float(arc_lengths(cpath)[-1]), float(arc_lengths(gpath)[-1])
@@ -342,9 +347,7 @@ def finish_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     them is led along the goal path from that run's last element to the goal's end (a lay of
     the wrong part only), with the cable held at that element or not.
     """
-    goal_seq = plan.matched_goal
-    _, _, ops = align(plan.current, goal_seq, tunnel_min=graph.n_regions, bidirectional=False)
-    rows = ops.tolist()
+    rows = _plan_ops(graph, plan)
     wrong = [k for k, r in enumerate(rows) if r[0] != 0]
     if not wrong:
         return []
