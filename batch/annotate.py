@@ -36,7 +36,7 @@ from data.errors import InputError
 from data.synth import project_ellipse
 from data.types import Failure, FailureReason, FrameDetection, Layout
 from detection.board import find_board, find_board_quad
-from detection.image import scale_layout, scale_pose, work_frame
+from detection.image import frame_px, scale_layout, scale_pose, work_frame
 from detection.layout import detect_layout
 from detection.pipeline import Detector
 from routing.encode import encode_path
@@ -523,7 +523,8 @@ def _partial(img: npt.NDArray[np.uint8], board: BoardSpec, failure: Failure
     pose = find_board(work, board)
     if isinstance(pose, Failure):  # the quad alone, if there is one (searched again only here)
         quad = find_board_quad(work)
-        return None, None if isinstance(quad, Failure) else np.asarray(quad, np.float64) * s
+        return None, None if isinstance(quad, Failure) else \
+            frame_px(np.asarray(quad, np.float64), s)
     layout = detect_layout(work, pose, board)
     if isinstance(layout, Failure):
         return Layout(board, scale_pose(pose, s), {}, tuple(c.id for c in board.components)), None

@@ -16,8 +16,7 @@ import numpy.typing as npt
 from data.errors import InputError
 from data.types import Centreline
 from detection.cable import parse_color
-from detection.photo import trace_image
-from detection.trace import trace_mask
+from detection.photo import trace_image, trace_large_mask
 
 #: Exit status when some of several images could not be read (as ``batch run``'s).
 EXIT_SOME_FAILED = 3
@@ -149,7 +148,7 @@ def _trace(image: Path, mask: bool, color: str) -> tuple[list[Centreline], float
     if mask:
         m = read_mask(image)
         t0 = time.perf_counter()
-        paths = trace_mask(m)
+        paths = trace_large_mask(m)
     else:
         img = read_photo(image)
         t0 = time.perf_counter()

@@ -103,26 +103,38 @@ def _to_uint8(img: npt.NDArray[Any]) -> U8Image | Failure:
 WORK_SIDE_PX = 1280
 
 
-def work_frame(img: U8Image) -> tuple[U8Image, float]:
+def work_frame(img: U8Image, side_px: int = WORK_SIDE_PX) -> tuple[U8Image, float]:
     """Return a (H, W, 3) uint8 frame at the working size, and its pixels' size in the frame's.
 
-    Frames whose longest side is at most ``WORK_SIDE_PX`` are returned as they are (scale 1).
+    Frames whose longest side is at most ``side_px`` are returned as they are (scale 1).
     """
     h, w = img.shape[:2]
-    if max(h, w) <= WORK_SIDE_PX:
+    if max(h, w) <= side_px:
         return img, 1.0
-    k = WORK_SIDE_PX / max(h, w)
+    k = side_px / max(h, w)
     small = np.asarray(cv2.resize(img, (round(w * k), round(h * k)),
                                   interpolation=cv2.INTER_AREA), np.uint8)
     return small, w / small.shape[1]
+
+
+def frame_px(points_px: npt.NDArray[np.float64], s: float) -> npt.NDArray[np.float64]:
+    """Return (N, 2) pixel (x, y) of the working frame in the frame's own pixels.
+
+    ``s`` is ``work_frame``'s scale; pixel centres map as ``cv2.resize`` puts them (a working
+    pixel's centre is ``(s - 1) / 2`` frame pixels past ``s`` times its index).
+    """
+    out: npt.NDArray[np.float64] = points_px * s + 0.5 * (s - 1.0)
+    return out
 
 
 def scale_pose(pose: BoardPose, s: float) -> BoardPose:
     """Return the pose in pixels ``s`` times as large (``work_frame``'s scale back)."""
     if s == 1.0:
         return pose
-    return BoardPose(corners_px=pose.corners_px * s,
-                     H_mm_to_px=np.diag([s, s, 1.0]) @ pose.H_mm_to_px)
+    c = 0.5 * (s - 1.0)
+    to_frame = np.array([[s, 0.0, c], [0.0, s, c], [0.0, 0.0, 1.0]])
+    return BoardPose(corners_px=frame_px(pose.corners_px, s),
+                     H_mm_to_px=to_frame @ pose.H_mm_to_px)
 
 
 def scale_layout(layout: Layout, s: float) -> Layout:

@@ -22,9 +22,14 @@ from detection.cable import (
     with_loose,
 )
 from detection.contrast import LIT_REACH_PX
+from detection.image import WORK_SIDE_PX, frame_px, work_frame
 from detection.pieces import SQUARE3, BoolArray, UInt8Array, cable_like, clean_parts
 from detection.trace import PHOTO_MASKS, trace_mask
 
+#: ``trace_image`` traces a photo larger than ``WORK_SIDE_PX`` shrunk to it (an 11 MP photo
+#: took 4-6 s), unless its cables would be thinner than this there (pixels; thinner ones
+#: were lost): then at the size where they are this wide, at most the photo's own.
+THIN_PX = 6.0
 #: ``trace_image`` with ``auto`` traces every colour class whose cable-like pixels come to
 #: this share of the best one's (several cables of different colours in one photo).
 AUTO_SHARE = 0.25
@@ -43,16 +48,57 @@ def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
     class on its own (a crossing of two colours is then no crossing for the tracer), and
     the cable-like pixels away from those that stand out of the background by colour
     (``standout_mask``: a cable of the table's own hue, say orange on wood, or of no
-    class). Returns an empty list when no cable is found.
+    class). A photo larger than ``WORK_SIDE_PX`` is traced shrunk to it, or less shrunk
+    when its cables would be thinner than ``THIN_PX`` there; the paths are in the photo's
+    own pixels. Returns an empty list when no cable is found.
     """
-    img = np.asarray(image_bgr)
+    img = bgr_image(np.asarray(image_bgr))
+    work, s = work_frame(img)
+    paths, width = _trace(work, color)
+    if s > 1.0 and (not paths or width < THIN_PX):  # none: maybe thinner than a pixel there
+        side = max(img.shape[:2]) if not paths else \
+            min(max(img.shape[:2]), round(max(work.shape[:2]) * THIN_PX / width))
+        work, s = work_frame(img, side)
+        paths, _ = _trace(work, color)
+    if s != 1.0:
+        paths = [Centreline(frame_px(p.points_px, s), None, p.length_px * s, None,
+                            p.confidence)
+                 for p in paths]
+    return sorted(paths, key=lambda p: -p.length_px)
+
+
+def trace_large_mask(mask: BoolArray) -> list[Centreline]:
+    """Trace every cable in a (H, W) bool mask of any size, longest first, in its pixels.
+
+    A mask larger than ``WORK_SIDE_PX`` is traced shrunk towards it, no further than keeps
+    its cables ``THIN_PX`` wide (their mean width: twice the area over the outline's length).
+    """
+    m = np.asarray(mask) != 0
+    side = max(m.shape)
+    k = 1.0
+    if side > WORK_SIDE_PX and m.any():
+        outline = cv2.findContours(m.view(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)[0]
+        width = 2.0 * np.count_nonzero(m) / max(1.0, sum(len(c) for c in outline))
+        k = min(1.0, max(WORK_SIDE_PX / side, THIN_PX / width))
+    if k > 0.99:
+        return trace_mask(m)
+    small = cv2.resize(m.view(np.uint8) * np.uint8(255), (round(m.shape[1] * k),
+                       round(m.shape[0] * k)), interpolation=cv2.INTER_AREA) > 127
+    s = m.shape[1] / small.shape[1]
+    return [Centreline(frame_px(p.points_px, s), None, p.length_px * s, None, p.confidence)
+            for p in trace_mask(small)]
+
+
+def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
+    """Return the cables traced in a photo, and their mean width (pixels: area / length)."""
     if parse_color(color) is not None:
         mask = segment_cable(img, color, max_cables=None)
         masks = [] if isinstance(mask, Failure) else [mask]
     else:
         masks = _auto_masks(img)
     paths = [p for m in masks for p in trace_mask(m, params=PHOTO_MASKS)]
-    return sorted(paths, key=lambda p: -p.length_px)
+    area = sum(int(np.count_nonzero(m)) for m in masks)
+    return paths, area / max(1e-9, sum(p.length_px for p in paths))
 
 
 def _auto_masks(img: UInt8Array) -> list[BoolArray]:

@@ -33,7 +33,7 @@ from detection.board import (
     track_board_quad,
 )
 from detection.cable import CableColor, color_mask, parse_color, segment_cable
-from detection.image import check_image, scale_layout, scale_pose, work_frame
+from detection.image import check_image, frame_px, scale_layout, scale_pose, work_frame
 from detection.layout import (
     DetectedShape,
     detect_components,
@@ -436,7 +436,7 @@ class Detector:
         if isinstance(res, Failure) or s == 1.0:
             return res
         c = res.cable
-        cable = replace(c, points_px=c.points_px * s, length_px=c.length_px * s)
+        cable = replace(c, points_px=frame_px(c.points_px, s), length_px=c.length_px * s)
         return replace(res, layout=scale_layout(res.layout, s), cable=cable)
 
     def _detect(self, img: U8Image, times: dict[str, float],

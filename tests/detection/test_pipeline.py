@@ -64,7 +64,7 @@ def test_a_large_frame_is_detected_at_the_working_size_in_its_own_pixels(
         board: BoardSpec, scenes: list[Scene]) -> None:
     # A 3840 x 2160 frame (the rendered scene enlarged 3x): at full size the board's sides
     # were not found (NO_BOARD); shrunk to the working size it is the 1280 x 720 result,
-    # in the large frame's pixels.
+    # in the large frame's pixels, as precise (pixel centres: x maps to 3 x + 1).
     graph = build_graph(board)
     for scene in scenes:
         big = cv2.resize(scene.image, None, fx=3, fy=3, interpolation=cv2.INTER_CUBIC)
@@ -73,10 +73,13 @@ def test_a_large_frame_is_detected_at_the_working_size_in_its_own_pixels(
         res = det.detect(big)
         assert isinstance(small, FrameDetection)
         assert isinstance(res, FrameDetection), res
-        assert np.abs(res.layout.pose.corners_px - 3 * small.layout.pose.corners_px).max() < 2
-        d = shapely.distance(shapely.LineString(3 * scene.path_px),
+        assert np.abs(res.layout.pose.corners_px - (3 * small.layout.pose.corners_px + 1)
+                      ).max() < 2
+        d = shapely.distance(shapely.LineString(3 * scene.path_px + 1),
                              shapely.points(res.cable.points_px))
-        assert float(np.mean(d)) < 6.0
+        d_small = shapely.distance(shapely.LineString(scene.path_px),
+                                   shapely.points(small.cable.points_px))
+        assert float(np.mean(d)) < 1.1 * 3 * float(np.mean(d_small)) + 0.2
         assert res.cable.length_px == pytest.approx(3 * small.cable.length_px, rel=0.02)
         pose = res.layout.pose
         assert np.allclose(pose.px_to_mm(res.cable.points_px), res.cable.points_mm, atol=1e-6)
