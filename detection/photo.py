@@ -23,7 +23,14 @@ from detection.cable import (
 )
 from detection.contrast import LIT_REACH_PX
 from detection.image import WORK_SIDE_PX, frame_px, work_frame
-from detection.pieces import SQUARE3, BoolArray, UInt8Array, cable_like, clean_parts
+from detection.pieces import (
+    SQUARE3,
+    BoolArray,
+    UInt8Array,
+    cable_like,
+    clean_parts,
+    fill_slits,
+)
 from detection.trace import PHOTO_MASKS, trace_mask
 
 #: ``trace_image`` traces a photo larger than ``WORK_SIDE_PX`` shrunk to it (an 11 MP photo
@@ -96,6 +103,7 @@ def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
         masks = [] if isinstance(mask, Failure) else [mask]
     else:
         masks = _auto_masks(img)
+    masks = [fill_slits(m) for m in masks]
     paths = [p for m in masks for p in trace_mask(m, params=PHOTO_MASKS)]
     area = sum(int(np.count_nonzero(m)) for m in masks)
     return paths, area / max(1e-9, sum(p.length_px for p in paths))

@@ -11,6 +11,7 @@ from typing import NamedTuple
 import cv2
 import numpy as np
 import numpy.typing as npt
+from scipy import ndimage
 
 BoolArray = npt.NDArray[np.bool_]
 UInt8Array = npt.NDArray[np.uint8]
@@ -159,3 +160,47 @@ def piece_widths(parts: Parts, dt: npt.NDArray[np.float32]) -> npt.NDArray[np.fl
         sub = parts.labels[y : y + bh, x : x + bw] == k
         widths[k] = 2.0 * max(1.0, float(np.percentile(dt[y : y + bh, x : x + bw][sub], 95)))
     return widths
+
+
+#: ``fill_slits``: a hole is a highlight's slit when at most this share of the cable's
+#: width wide ...
+SLIT_WIDTH = 0.5
+#: ... and the cable filled across it at most this many times as wide as elsewhere (two
+#: cables or strands side by side, with the table between them, are twice as wide).
+SLIT_SPAN = 1.3
+
+
+def fill_slits(mask: BoolArray) -> BoolArray:
+    """Return a (H, W) bool cable mask with the slits of specular highlights filled.
+
+    A shiny cable's highlight runs along it and is left out of its colour, so its mask is
+    two strips with a slit or a row of holes between them. A hole is filled when it is
+    narrow (at most ``SLIT_WIDTH`` of the cable's width) and the cable filled across it is
+    about as wide as elsewhere (``SLIT_SPAN``): the eye of a loop is wide, and the table
+    between two cables lying side by side spans two widths.
+    """
+    m = np.ascontiguousarray(mask, np.uint8)
+    box = window(m, 1)
+    if box is None:
+        return mask
+    sub = np.pad(m[box], 1)
+    n, holes = cv2.connectedComponents(1 - sub, connectivity=4)
+    if n <= 2:  # the background alone
+        return mask
+    filled = sub.copy()
+    filled[holes != holes[0, 0]] = 1
+    dt = cv2.distanceTransform(filled, cv2.DIST_L2, 3)
+    ridge = (dt >= cv2.dilate(dt, SQUARE3)) & (dt > 1.0)
+    if not ridge.any():
+        return mask
+    width = 2.0 * float(np.median(dt[ridge]))
+    hole_dt = cv2.distanceTransform((holes != holes[0, 0]).view(np.uint8) & (1 - sub),
+                                    cv2.DIST_L2, 3)
+    index = np.arange(n)
+    span = np.asarray(ndimage.maximum(dt, holes, index))  # the filled cable's half-width
+    thick = np.asarray(ndimage.maximum(hole_dt, holes, index))  # the hole's half-width
+    slit = (2.0 * thick <= SLIT_WIDTH * width) & (2.0 * span <= SLIT_SPAN * width)
+    slit[[0, holes[0, 0]]] = False
+    out = mask.copy()
+    out[box] |= slit[holes[1:-1, 1:-1]]
+    return out

@@ -8,6 +8,7 @@ import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from detection.photo import trace_image, trace_large_mask
+from detection.pieces import fill_slits
 from tests.detection.drawing import BLUE, RED, T, board, curve, draw
 
 FloatArray = npt.NDArray[np.float64]
@@ -119,3 +120,45 @@ def test_a_large_mask_is_traced_shrunk_in_its_own_pixels() -> None:
     for c in curves:
         assert min(float(cKDTree(c).query(p)[0].mean()) for p in paths) < 1.0
         assert min(float(cKDTree(p).query(c)[0].max()) for p in paths) < 4.0
+
+
+def test_a_shiny_cables_highlight_does_not_split_it() -> None:
+    # A black cable with a bright specular stripe along its middle: the black class is two
+    # strips with a slit between them (two paths, one each side, before the slits were
+    # filled).
+    img = _table((150, 150, 150))
+    c = curve()
+    draw(img, c, (30, 30, 30), width=12)
+    cv2.polylines(img, [np.round(c[40:-40]).astype(np.int32)], False, (200, 200, 200), 2,
+                  cv2.LINE_AA)
+    paths = [p.points_px for p in trace_image(cv2.GaussianBlur(img, (0, 0), 0.7), "auto")]
+    assert len(paths) == 1
+    assert _covers(paths, c)
+
+
+def test_fill_slits_keeps_a_loops_eye_and_the_table_between_two_cables() -> None:
+    def line(pts: FloatArray, width: int, value: int, out: npt.NDArray[np.uint8]) -> None:
+        cv2.polylines(out, [np.round(pts).astype(np.int32)], False, value, width)
+
+    c = curve()
+    slit = np.zeros((480, 640), np.uint8)
+    line(c, 12, 1, slit)
+    line(c[40:-40], 3, 0, slit)  # a highlight's slit
+    along = np.round(c[40:-40:50]).astype(np.int64)
+    assert not (slit > 0)[along[:, 1], along[:, 0]].any()
+    assert fill_slits(slit > 0)[along[:, 1], along[:, 0]].all()
+    # A loop with a narrow eye (7 x 21 px), and two cables crossing twice, up to 8 px apart
+    # between: holes, but not slits.
+    th = 2 * np.pi * np.clip((T - 0.4) / 0.2, 0, 1)
+    loop = np.stack([80 + 480 * T + 30 * np.sin(th), 270 - 30 * np.cos(th)], axis=1)
+    base = np.stack([70 + 500 * T, 240 + 40 * np.sin(2 * np.pi * T)], axis=1)
+    lens = np.stack([0 * T, 10 * np.sin(np.pi * (T - 0.2) / 0.6)], axis=1)
+    for cables in ([loop], [base + lens, base - lens]):
+        mask = np.zeros((480, 640), np.uint8)
+        for cable in cables:
+            line(cable, 12, 1, mask)
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(1 - mask, connectivity=4)
+        holes = [k for k in range(2, len(stats)) if stats[k, cv2.CC_STAT_AREA] >= 50]
+        assert holes  # (and the drawing's pinholes, which are filled)
+        filled = fill_slits(mask > 0)
+        assert not any(filled[labels == k].any() for k in holes)
