@@ -42,6 +42,7 @@ EXPERIMENT_SCHEMA = pa.schema([
     pa.field("goal_sequence", _S), pa.field("final_sequence", _S),
     pa.field("routing_ms_mean", _F), pa.field("routing_ms_p50", _F),
     pa.field("routing_ms_max", _F), pa.field("routing_ms_steps", _S),  # "0.1200 0.0950"
+    pa.field("routing_cpu_ms_steps", _S),
     pa.field("length_error", _F), pa.field("wall_s", _F),
 ])
 
@@ -53,7 +54,8 @@ STEP_SCHEMA = pa.schema([
     pa.field("edits", _I), pa.field("label", _S), pa.field("edit", _S),
     pa.field("pick_x_mm", _F), pa.field("pick_y_mm", _F), pa.field("place_x_mm", _F),
     pa.field("place_y_mm", _F), pa.field("holds", _I), pa.field("predicted_cost", _F),
-    pa.field("candidates", _I), pa.field("routing_ms", _F), pa.field("sim_ms", _F),
+    pa.field("candidates", _I), pa.field("routing_ms", _F), pa.field("routing_cpu_ms", _F),
+    pa.field("sim_ms", _F),
     pa.field("settled", _B), pa.field("place_error_mm", _F),
 ])
 
@@ -103,7 +105,8 @@ def summarize(results: list[Result], planners: list[PlannerKind]) -> dict[str, A
         rows = [r.row for r in results if r.row["planner"] == pk.value]
         acts = np.array([r["actions"] for r in rows], dtype=np.float64)
         ok = [r for r in rows if r["success"]]
-        ms = np.array([float(v) for r in rows for v in (r.get("routing_ms_steps") or "").split()])
+        ms, cpu = (np.array([float(v) for r in rows for v in (r.get(key) or "").split()])
+                   for key in ("routing_ms_steps", "routing_cpu_ms_steps"))
         out["planners"][pk.value] = {
             "experiments": len(rows), "successes": len(ok),
             "success_rate": len(ok) / len(rows) if rows else None,
@@ -115,6 +118,9 @@ def summarize(results: list[Result], planners: list[PlannerKind]) -> dict[str, A
             "routing_ms_p50": float(np.percentile(ms, 50)) if len(ms) else None,
             "routing_ms_p99": float(np.percentile(ms, 99)) if len(ms) else None,
             "routing_ms_max": float(ms.max()) if len(ms) else None,
+            # CPU time: on a shared machine, the wall time's tail is other processes' turns
+            "routing_cpu_ms_p50": float(np.percentile(cpu, 50)) if len(cpu) else None,
+            "routing_cpu_ms_p99": float(np.percentile(cpu, 99)) if len(cpu) else None,
         }
     p = out["planners"]
     for name in p:
@@ -174,11 +180,11 @@ def run(args: argparse.Namespace) -> int:
 
 def _print_summary(summary: dict[str, Any], planners: list[PlannerKind]) -> None:
     keys = ("experiments", "success_rate", "mean_actions", "max_actions", "routing_ms_p50",
-            "routing_ms_p99", "errors")
-    print(f"{'':<16}" + "".join(f"{pk.value:>12}" for pk in planners))
+            "routing_ms_p99", "routing_cpu_ms_p99", "errors")
+    print(f"{'':<20}" + "".join(f"{pk.value:>12}" for pk in planners))
     for k in keys:
         vals = [summary["planners"][pk.value][k] for pk in planners]
-        print(f"{k:<16}" + "".join(
+        print(f"{k:<20}" + "".join(
             f"{v:>12.3f}" if isinstance(v, float) else f"{v!s:>12}" for v in vals))
     for pk in planners:
         key = f"{pk.value.replace('-', '_')}_over_paper_mean_actions"

@@ -179,6 +179,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
     observer = _Observer(board, graph, exp.perception, rng)
     row["goal_sequence"] = _text(goal.sequence)
     routing_ms: list[float] = []
+    routing_cpu_ms: list[float] = []  # the same steps' CPU time: no other process's share
     predictor: Predictor
     if exp.planner is PlannerKind.LOOKAHEAD_GEO:
         predictor = GeometricPredictor(board)
@@ -205,7 +206,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
             res.steps[-1]["after_sequence"] = _text(current.sequence)
             res.steps[-1]["changed"] = current.sequence != prev
         row.setdefault("start_sequence", _text(current.sequence))
-        t = time.perf_counter_ns()
+        t, t_cpu = time.perf_counter_ns(), time.thread_time_ns()
         result = plan(graph, current, goal)
         if last is not None and prev is not None and result.cost >= prev_cost:
             tabu.setdefault(prev, set()).add(last.place_key())
@@ -213,6 +214,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
         move, predicted, n_cand = _choose(exp.planner, graph, result, current, goal, failed,
                                           predictor, tabu.get(current.sequence, set()), laying)
         routing_ms.append((time.perf_counter_ns() - t) / 1e6)
+        routing_cpu_ms.append((time.thread_time_ns() - t_cpu) / 1e6)
         if move is None:
             success = True
             break
@@ -229,6 +231,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
             "pick_y_mm": move.pick_mm[1], "place_x_mm": move.place_mm[0],
             "place_y_mm": move.place_mm[1], "holds": len(move.holds_mm),
             "predicted_cost": predicted, "candidates": n_cand, "routing_ms": routing_ms[-1],
+            "routing_cpu_ms": routing_cpu_ms[-1],
             "sim_ms": rec.wall_ms, "settled": rec.settled,
             "place_error_mm": rec.place_error_mm})
         prev, last, prev_cost = current.sequence, move, result.cost
@@ -240,6 +243,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
                routing_ms_p50=float(np.median(routing_ms)) if routing_ms else None,
                routing_ms_max=float(max(routing_ms)) if routing_ms else None,
                routing_ms_steps=" ".join(f"{v:.4f}" for v in routing_ms),
+               routing_cpu_ms_steps=" ".join(f"{v:.4f}" for v in routing_cpu_ms),
                length_error=abs(sim.length_mm() - length) / length)
     if res.steps and "after_sequence" in res.steps[-1]:
         row["final_sequence"] = res.steps[-1]["after_sequence"]

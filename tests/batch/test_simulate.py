@@ -59,6 +59,11 @@ def test_five_experiments_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert paper["experiments"] == 5
     assert paper["success_rate"] == sum(r["success"] for r in rows[:5]) / 5
     assert paper["routing_ms_p99"] >= paper["routing_ms_p50"] > 0
+    # the step's CPU time: never more than its wall time, step by step
+    assert paper["routing_cpu_ms_p99"] >= paper["routing_cpu_ms_p50"] > 0
+    walls = steps.column("routing_ms").to_numpy()
+    cpus = steps.column("routing_cpu_ms").to_numpy()
+    assert (cpus <= walls + 0.01).all()
     assert "lookahead_over_paper_mean_actions" in summary
     assert "experiment" in (out / "experiments.csv").read_text().splitlines()[0]
     for name in ("actions_hist.png", "routing_ms.png", "filmstrips/paper_0000.png"):
