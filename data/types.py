@@ -129,7 +129,8 @@ class Encoding:
         sequence: the vertex ids.
         spans_mm: (len(sequence), 2) float64 arc-length interval [start, end] in mm along
             ``path_mm`` of each element (zero length for vertices filled in between two
-            non-adjacent ones, or for tunnel entrances).
+            non-adjacent ones, or for tunnel entrances; the regions round a tunnel that the
+            path passes over without threading it share that passage's span).
         path_mm: (N, 2) float64 the encoded polyline, board frame, mm.
     """
 

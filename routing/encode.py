@@ -8,7 +8,9 @@ path over a component's footprint crosses regions like any other. Crossings that
 corner of the subdivision (a component point, say) are resolved by locating a point just
 after them; consecutive vertices that are not neighbours in G_s (a corner crossing, a jump
 across a tunnel) are joined by a deterministic shortest path. Passing through a tunnel, in
-near one entrance and out near the other, gives its two entrance vertices.
+near one entrance and out near the other, gives its two entrance vertices; any other passage
+over a tunnel (sideways, in and out of one mouth) gives the regions along the shorter way
+round its outline, where the cable would lie pushed off it.
 
 >>> from data.board import board_from_dict
 >>> from routing.graph import build_graph
@@ -52,6 +54,9 @@ EVENT_TOL_MM = 1e-6
 CORNER_TOL_MM = 1e-6
 #: Point-in-polygon tolerance (mm).
 INSIDE_TOL_MM = 1e-9
+#: A passage in and out of a tunnel that does not thread it is encoded as the regions along
+#: the tunnel's outline grown by this much (mm), so the walk stays just off the outline.
+DETOUR_MM = 1e-3
 
 
 # --- precomputed tables --------------------------------------------------------------------
@@ -75,6 +80,7 @@ class _Tables:
     f_offset: FloatArray  # (T,)
     f_first: IntArray  # (F,) index of each face's first side in the stack
     region_polys: tuple[shapely.Geometry, ...]
+    detour_rings: dict[int, shapely.Geometry]  # per hole face, its outline grown DETOUR_MM
     width: float
     height: float
 
@@ -107,6 +113,8 @@ def _tables(graph: RegionGraph) -> _Tables:
         f_start=fs, f_normal=f_normal, f_offset=f_offset,
         f_first=np.asarray(first, dtype=np.int64),
         region_polys=tuple(shapely.Polygon(p) for p in dec.polygons),
+        detour_rings={hole_face(k): shapely.Polygon(h).buffer(DETOUR_MM, quad_segs=2).exterior
+                      for k, h in zip(dec.hole_components, dec.holes, strict=True)},
         width=dec.board.width_mm, height=dec.board.height_mm)
 
 
@@ -284,8 +292,38 @@ def _near_entrance(graph: RegionGraph, comp_id: str, xy: tuple[float, float] | N
     return 0 if da < db else 1
 
 
-def _resolve_holes(graph: RegionGraph, elems: list[_Elem]) -> list[_Elem]:
-    """Replace tunnel passages by their two entrance vertices; drop the others (sideways)."""
+def _detour(tb: _Tables, el: _Elem, xy_in: tuple[float, float], xy_out: tuple[float, float]
+            ) -> list[_Elem]:
+    """Return the faces along the shorter way round hole ``el`` from ``xy_in`` to ``xy_out``.
+
+    Their spans share out ``el``'s span in proportion to the length of the way round.
+    """
+    ring = tb.detour_rings[el.vertex]
+    total = float(ring.length)
+    sa, sb = (float(v) for v in shapely.line_locate_point(ring, shapely.points([xy_in, xy_out])))
+    ahead = (sb - sa) % total
+    sign, span = (1.0, ahead) if ahead <= total - ahead else (-1.0, total - ahead)
+    corners = shapely.get_coordinates(ring)[:-1]
+    at = (sign * (shapely.line_locate_point(ring, shapely.points(corners)) - sa)) % total
+    keep = (at > 0.0) & (at < span)
+    s = np.concatenate([[0.0], np.sort(at[keep]), [span]])
+    pts = shapely.get_coordinates(shapely.line_interpolate_point(ring, (sa + sign * s) % total))
+    out = [e for e in _walk(tb, pts, s) if e.vertex >= OUTSIDE]
+    scale = (el.s1 - el.s0) / span if span > 0.0 else 0.0
+    for e in out:
+        e.s0, e.s1 = el.s0 + scale * e.s0, el.s0 + scale * e.s1
+    return out
+
+
+def _resolve_holes(tb: _Tables, elems: list[_Elem]) -> list[_Elem]:
+    """Replace tunnel passages by their two entrance vertices, the others by a detour.
+
+    A passage that does not go from one entrance to the other (sideways, or in and out of
+    one mouth) becomes the regions along the shorter way round the tunnel's outline, as if
+    the cable were pushed off the tunnel: the regions on the side the path actually passes.
+    A passage at an end of the path (in the tunnel at its start or end) is dropped.
+    """
+    graph = tb.graph
     board = graph.board
     first_vertex = {t.component_id: t.id - t.entrance for t in graph.tunnels}
     out: list[_Elem] = []
@@ -294,13 +332,15 @@ def _resolve_holes(graph: RegionGraph, elems: list[_Elem]) -> list[_Elem]:
             out.append(el)
             continue
         comp = board.components[hole_index(el.vertex)]
-        if comp.tunnel is not None:
-            ea = _near_entrance(graph, comp.id, el.xy_in)
-            eb = _near_entrance(graph, comp.id, el.xy_out)
-            if ea is not None and eb is not None and ea != eb:
-                base = first_vertex[comp.id]
-                out.append(_Elem(base + ea, el.s0, el.s0))
-                out.append(_Elem(base + eb, el.s1, el.s1))
+        assert comp.tunnel is not None  # only tunnels are holes
+        ea = _near_entrance(graph, comp.id, el.xy_in)
+        eb = _near_entrance(graph, comp.id, el.xy_out)
+        if ea is not None and eb is not None and ea != eb:
+            base = first_vertex[comp.id]
+            out.append(_Elem(base + ea, el.s0, el.s0))
+            out.append(_Elem(base + eb, el.s1, el.s1))
+        elif el.xy_in is not None and el.xy_out is not None:
+            out.extend(_detour(tb, el, el.xy_in, el.xy_out))
     return out
 
 
@@ -362,7 +402,7 @@ def encode_path(graph: RegionGraph, path_mm: FloatArray, *, reduce_slack: bool =
     tb = _tables(graph)
     steps = np.hypot(*np.diff(p, axis=0).T) if len(p) > 1 else np.zeros(0)
     cum = np.concatenate([[0.0], np.cumsum(steps)])
-    elems = _collapse(_resolve_holes(graph, _walk(tb, p, cum)))
+    elems = _collapse(_resolve_holes(tb, _walk(tb, p, cum)))
     # A path starting or ending exactly on an edge leaves a zero-length end element.
     while len(elems) > 1 and elems[0].s1 <= elems[0].s0 and not graph.is_tunnel(elems[0].vertex):
         elems.pop(0)

@@ -134,6 +134,26 @@ def test_crossing_a_tunnel_sideways_does_not_thread_it() -> None:
     assert not any(SMALL.is_tunnel(v) for v in enc.sequence)
 
 
+@pytest.mark.parametrize(("x_cut", "x_round"), [(167.5, 164.0), (212.5, 216.0)])
+def test_cutting_a_tunnel_end_is_encoded_as_going_round_that_end(x_cut: float,
+                                                                   x_round: float) -> None:
+    # nist-atb3's bridge B01 covers x 165..215, y 280..300, its entrances at its short
+    # ends; a settled random goal (seed 1, experiment 66) cut its left end like this, in
+    # and out of one mouth, and was encoded as going round the right end
+    cut = _path((x_cut, 265.0), (x_cut, 315.0), step=2.0)
+    x = x_cut
+    round_end = _path((x, 265.0), (x, 279.0), (x_round, 279.0), (x_round, 301.0), (x, 301.0),
+                      (x, 315.0), step=2.0)
+    enc = encode_path(NIST, cut)
+    _check_encoding(NIST, enc)
+    assert enc.sequence == encode_path(NIST, round_end).sequence
+    assert not any(NIST.is_tunnel(v) for v in enc.sequence)
+    assert encode_path(NIST, cut[::-1]).sequence == enc.sequence[::-1]
+    # the regions round the end share the span of the path over the bridge
+    assert enc.spans_mm[0, 1] == pytest.approx(15.0, abs=3.0)
+    assert enc.spans_mm[-1, 0] == pytest.approx(35.0, abs=3.0)
+
+
 def test_jump_across_a_peg_is_filled() -> None:
     # two points on either side of the peg: the segment passes through it
     enc = encode_path(SMALL, np.array([[30.0, 50.0], [70.0, 50.0]]), reduce_slack=False)
