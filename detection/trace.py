@@ -114,14 +114,6 @@ PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
                           shared_chains=False)
 
 
-#: The tip of a path's end (``_to_tip``): the half width is the median over this much of the
-#: path (px); the skeleton is dropped up to where it is this share of it deep in the mask;
-#: the widest cross-section (cable widths) the way on is centred on.
-_TIP_HW_PX = 24.0
-_TIP_DEEP = 0.9
-_TIP_WIDE = 1.5
-
-
 @dataclass
 class _Piece:
     """A path under construction: (K, 2) rc points and its confidence factors."""
@@ -450,78 +442,39 @@ def _bridge(pieces: list[_Piece], g: SkeletonGraph, p: TraceParams) -> list[_Pie
 
 def _extend_to_tips(rc: FloatArray, clean: npt.NDArray[np.bool_], g: SkeletonGraph,
                     inset: int) -> FloatArray:
-    """Extend both ends of an open (K, 2) rc path on to the edge of the mask (``_to_tip``)."""
+    """Extend both ends of an open (K, 2) rc path straight on to the edge of the mask.
+
+    A skeleton stops about half a width short of a cable's tip (the centre of a round cap,
+    less for a square cut); the path goes on along its end direction while it is on the mask,
+    at most 1.5 half widths plus 2 px, and stops ``inset`` pixels short of its edge (the last
+    pixel on an unsmoothed mask is its boundary, a ragged edge's bump or a round cap's rim).
+    """
     if len(rc) < 3:
         return rc
-    return _to_tip(_to_tip(rc, clean, g, inset, True), clean, g, inset, False)
-
-
-def _on(clean: npt.NDArray[np.bool_], pts: FloatArray) -> npt.NDArray[np.bool_]:
-    """Return whether each (K, 2) rc point lies on the mask (nearest pixel; off outside it)."""
-    r = np.rint(pts[:, 0]).astype(np.int64)
-    c = np.rint(pts[:, 1]).astype(np.int64)
-    ok: npt.NDArray[np.bool_] = (r >= 0) & (r < clean.shape[0]) & (c >= 0) & (c < clean.shape[1])
-    ok[ok] = clean[r[ok], c[ok]]
-    return ok
-
-
-def _to_tip(rc: FloatArray, clean: npt.NDArray[np.bool_], g: SkeletonGraph, inset: int,
-            at_start: bool) -> FloatArray:
-    """Run one end of a (K, 2) rc path down the middle of the mask to its edge.
-
-    A skeleton stops about half a width short of a cable's tip (the centre of a round cap),
-    and at a square cut it forks to the two corners, one fork left after pruning: the end
-    whose distance transform is under ``_TIP_DEEP`` of the half width (within a half width of
-    the mask's edge) is dropped. From there the path goes on along the direction fitted
-    beyond, in half-pixel steps, each put back onto the middle of the mask's cross-section
-    (while that is no wider than ``_TIP_WIDE`` cable widths: not a cable beside it or across
-    it), then in quarter pixels to the mask's edge (not its last pixel's centre), at most
-    1.5 half widths plus 2 px past the skeleton kept, and stops ``inset`` pixels short of the
-    edge (the last pixel on an unsmoothed mask is its boundary, a ragged edge's bump or a
-    round cap's rim).
-    """
-    pts = rc if at_start else rc[::-1]
-    s = _arclen(pts)
-    dt = g.halfwidth_along(pts)
-    hw = max(1.0, float(np.median(dt[s <= _TIP_HW_PX])))
-    # the skeleton within a half width of the mask's edge is off the cable's middle
-    deep = dt >= _TIP_DEEP * hw
-    i = int(np.argmax(deep)) if deep.any() else 0
-    i = min(i, int(np.searchsorted(s, 0.3 * float(s[-1]))), len(pts) - 2)
-    seg = pts[i:][s[i:] - s[i] <= max(6.0, 3.0 * hw)]
-    if len(seg) < 2:
-        return rc
-    d = -_fit_direction(seg)
-    p = pts[i].copy()
-    reach = float(s[i]) + 1.5 * hw + 2.0
-    across = np.arange(-2.0 * hw - 1.0, 2.0 * hw + 1.25, 0.25)
-    mid = int(np.argmin(np.abs(across)))
-    path = []
-    walked = 0.0
-    while walked < reach:
-        q = p + 0.5 * d
-        if not _on(clean, q[None])[0]:
-            break
-        nrm = np.array([-d[1], d[0]])
-        on = _on(clean, q + across[:, None] * nrm)
-        off = np.flatnonzero(~on)
-        left, right = off[off < mid], off[off > mid]
-        if on[mid] and len(left) and len(right):  # the cross-section on the mask, both sides
-            lo, hi = across[left[-1] + 1], across[right[0] - 1]
-            if hi - lo <= _TIP_WIDE * 2.0 * hw:
-                q = q + 0.5 * (lo + hi) * nrm
-        step = q - p
-        walked += float(np.hypot(*step))
-        path.append(q)
-        p = q
-    steps = np.arange(0.25, 2.0, 0.25)
-    cand = p + steps[:, None] * d
-    ok = _on(clean, cand)
-    n = int(np.argmin(ok)) if not ok.all() else len(ok)
-    tail = np.concatenate([np.asarray(path, np.float64).reshape(-1, 2), cand[:n]])
-    ext = tail[: max(0, len(tail) - 2 * inset)] if inset else tail
-    out = np.concatenate([ext[::-1], pts[i:]])
-    return out if at_start else out[::-1]
+    hh, ww = clean.shape
+    parts = [rc]
+    for at_start in (True, False):
+        pts = rc if at_start else rc[::-1]
+        hw = float(g.halfwidth_along(pts[:1])[0]) or 1.0
+        hw = max(hw, float(np.median(g.halfwidth_along(pts[: max(3, int(4 * hw))]))))
+        s = _arclen(pts)
+        seg = pts[s <= max(6.0, 3.0 * hw)]
+        if len(seg) < 2:
+            continue
+        d = -_fit_direction(seg)
+        steps = np.arange(1.0, 1.5 * hw + 2.0)
+        cand = pts[0] + steps[:, None] * d
+        r = np.rint(cand[:, 0]).astype(np.int64)
+        c = np.rint(cand[:, 1]).astype(np.int64)
+        ok = (r >= 0) & (r < hh) & (c >= 0) & (c < ww)
+        ok[ok] = clean[r[ok], c[ok]]
+        n = int(np.argmin(ok)) if not ok.all() else len(ok)
+        ext = cand[: max(0, n - inset)]
+        if at_start:
+            parts.insert(0, ext[::-1])
+        else:
+            parts.append(ext)
+    return np.concatenate(parts)
 
 
 def _inside_runs(pc: _Piece, pad: int, h: int, w: int) -> list[_Piece]:
