@@ -213,8 +213,9 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
         laying = laying and (last is None or last.label != "lay")
         move, predicted, n_cand = _choose(exp.planner, graph, result, current, goal, failed,
                                           predictor, tabu.get(current.sequence, set()), laying)
+        cpu_ns = time.thread_time_ns() - t_cpu  # the CPU interval inside the wall one
         routing_ms.append((time.perf_counter_ns() - t) / 1e6)
-        routing_cpu_ms.append((time.thread_time_ns() - t_cpu) / 1e6)
+        routing_cpu_ms.append(cpu_ns / 1e6)
         if move is None:
             success = True
             break

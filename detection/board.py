@@ -158,16 +158,17 @@ def find_board_quad(image_bgr: U8Image) -> FloatArray | Failure:
     return quads if isinstance(quads, Failure) else quads[0]
 
 
-def find_board_quads(image_bgr: U8Image) -> list[FloatArray] | Failure:
+def find_board_quads(image_bgr: U8Image, *, zoom: int = 1) -> list[FloatArray] | Failure:
     """Return the board quadrilaterals in view whose four sides are real edges, best first.
 
     Each as ``find_board_quad`` returns it; a caller that knows the layout picks among them
     (``orient_quads``), since a bright table or an unevenly lit board can give a better-shaped
-    wrong candidate.
+    wrong candidate. ``zoom`` > 1 looks for boards ``zoom`` times smaller (the coarse search
+    on a frame ``zoom`` times larger, boards down to ``MIN_AREA_FRACTION / zoom**2``).
     """
     white = whiteness(image_bgr)
     h, w = white.shape
-    k = min(1.0, COARSE_SIDE_PX / max(h, w))
+    k = min(1.0, zoom * COARSE_SIDE_PX / max(h, w))
     small = cv2.resize(white, (round(w * k), round(h * k)), interpolation=cv2.INTER_AREA) \
         if k < 1.0 else white
     # Fill the board's mounting holes (dark dots of a few px here), which would otherwise
@@ -177,7 +178,7 @@ def find_board_quads(image_bgr: U8Image) -> list[FloatArray] | Failure:
     sharp = np.asarray(cv2.morphologyEx(small, cv2.MORPH_CLOSE, _DISC7), dtype=np.uint8)
     small = np.asarray(cv2.GaussianBlur(small, (5, 5), 0), dtype=np.uint8)
     small = np.asarray(cv2.morphologyEx(small, cv2.MORPH_CLOSE, _DISC7), dtype=np.uint8)
-    candidates = _coarse_quads(small, sharp)
+    candidates = _coarse_quads(small, sharp, MIN_AREA_FRACTION / zoom ** 2)
     if not candidates:
         return Failure(FailureReason.NO_BOARD, "no bright quadrilateral of board size in view")
     quads: list[FloatArray] = []
@@ -213,7 +214,8 @@ def track_board_quad(image_bgr: U8Image, prev_px: FloatArray,
     return refined
 
 
-def _coarse_quads(small: U8Image, sharp: U8Image, keep: int = 3) -> list[FloatArray]:
+def _coarse_quads(small: U8Image, sharp: U8Image, min_area: float,
+                  keep: int = 3) -> list[FloatArray]:
     """Return up to ``keep`` bright convex quadrilaterals (4, 2) in the small frame, best first.
 
     ``small`` is the small frame blurred, ``sharp`` the same unblurred (for the flood).
@@ -230,7 +232,7 @@ def _coarse_quads(small: U8Image, sharp: U8Image, keep: int = 3) -> list[FloatAr
     seeds: list[tuple[int, int]] = []
     for frac in (0.0, 0.15, 0.3, 0.45, 0.6, -0.15):
         _, bw = cv2.threshold(small, otsu + frac * (top - otsu), 255, cv2.THRESH_BINARY)
-        seeds += _add_blob_quads(np.asarray(bw, dtype=np.uint8), found)
+        seeds += _add_blob_quads(np.asarray(bw, dtype=np.uint8), found, min_area)
     done = np.zeros((small.shape[0] + 2, small.shape[1] + 2), np.uint8)
     for x, y in seeds:
         if done[y + 1, x + 1]:
@@ -239,17 +241,18 @@ def _coarse_quads(small: U8Image, sharp: U8Image, keep: int = 3) -> list[FloatAr
         cv2.floodFill(sharp, flood, (x, y), 255, FLOOD_STEP, FLOOD_STEP,
                       4 | cv2.FLOODFILL_MASK_ONLY | (255 << 8))
         done |= flood
-        _add_blob_quads(flood[1:-1, 1:-1], found, want_seeds=False)
+        _add_blob_quads(flood[1:-1, 1:-1], found, min_area, want_seeds=False)
     found.sort(key=lambda f: -f[0])
     return [q for _, q in found[:keep]]
 
 
-def _add_blob_quads(bw: U8Image, found: list[tuple[float, FloatArray]],
+def _add_blob_quads(bw: U8Image, found: list[tuple[float, FloatArray]], min_area: float,
                     want_seeds: bool = True) -> list[tuple[int, int]]:
     """Append (score, quad) for the large blobs of the binary ``bw`` that fill a quad well.
 
-    The largest blob alone and joined with each other large one (the board split in pieces
-    by a cable across it); quads already in ``found`` (within 3 px) are skipped.
+    Large: at least ``min_area`` of the frame. The largest blob alone and joined with each
+    other large one (the board split in pieces by a cable across it); quads already in
+    ``found`` (within 3 px) are skipped.
 
     Returns:
         With ``want_seeds``, a pixel (x, y) inside each large blob, at its centre when that is
@@ -262,11 +265,11 @@ def _add_blob_quads(bw: U8Image, found: list[tuple[float, FloatArray]],
     contours, _ = cv2.findContours(bw, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     contours = sorted(contours, key=cv2.contourArea, reverse=True)[:3]
     areas = [float(cv2.contourArea(c)) for c in contours]
-    if not areas or areas[0] < MIN_AREA_FRACTION * area_img:
+    if not areas or areas[0] < min_area * area_img:
         return []
     seeds = []
     for c, a in zip(contours, areas, strict=True):
-        if a < MIN_AREA_FRACTION * area_img or not want_seeds:
+        if a < min_area * area_img or not want_seeds:
             continue
         m = cv2.moments(c)
         cx, cy = int(m["m10"] / m["m00"]), int(m["m01"] / m["m00"])

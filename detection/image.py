@@ -117,26 +117,30 @@ def work_frame(img: U8Image, side_px: int = WORK_SIDE_PX) -> tuple[U8Image, floa
     return small, w / small.shape[1]
 
 
-def frame_px(points_px: npt.NDArray[np.float64], s: float) -> npt.NDArray[np.float64]:
+def frame_px(points_px: npt.NDArray[np.float64], s: float,
+             origin: tuple[int, int] = (0, 0)) -> npt.NDArray[np.float64]:
     """Return (N, 2) pixel (x, y) of the working frame in the frame's own pixels.
 
-    ``s`` is ``work_frame``'s scale; pixel centres map as ``cv2.resize`` puts them (a working
-    pixel's centre is ``(s - 1) / 2`` frame pixels past ``s`` times its index).
+    ``s`` is ``work_frame``'s scale, ``origin`` the frame pixel (x, y) where the working
+    frame's window starts (a crop's corner). Pixel centres map as ``cv2.resize`` puts them (a
+    working pixel's centre is ``(s - 1) / 2`` frame pixels past ``s`` times its index).
     """
-    out: npt.NDArray[np.float64] = points_px * s + 0.5 * (s - 1.0)
+    out: npt.NDArray[np.float64] = points_px * s + (0.5 * (s - 1.0) + np.asarray(origin))
     return out
 
 
-def scale_pose(pose: BoardPose, s: float) -> BoardPose:
-    """Return the pose in pixels ``s`` times as large (``work_frame``'s scale back)."""
-    if s == 1.0:
+def scale_pose(pose: BoardPose, s: float, origin: tuple[int, int] = (0, 0)) -> BoardPose:
+    """Return the pose in the frame's own pixels (``frame_px``: ``work_frame``'s scale back)."""
+    if s == 1.0 and origin == (0, 0):
         return pose
-    c = 0.5 * (s - 1.0)
-    to_frame = np.array([[s, 0.0, c], [0.0, s, c], [0.0, 0.0, 1.0]])
-    return BoardPose(corners_px=frame_px(pose.corners_px, s),
+    cx, cy = 0.5 * (s - 1.0) + origin[0], 0.5 * (s - 1.0) + origin[1]
+    to_frame = np.array([[s, 0.0, cx], [0.0, s, cy], [0.0, 0.0, 1.0]])
+    return BoardPose(corners_px=frame_px(pose.corners_px, s, origin),
                      H_mm_to_px=to_frame @ pose.H_mm_to_px)
 
 
-def scale_layout(layout: Layout, s: float) -> Layout:
-    """Return the layout with its pose in pixels ``s`` times as large."""
-    return layout if s == 1.0 else replace(layout, pose=scale_pose(layout.pose, s))
+def scale_layout(layout: Layout, s: float, origin: tuple[int, int] = (0, 0)) -> Layout:
+    """Return the layout with its pose in the frame's own pixels (``scale_pose``)."""
+    if s == 1.0 and origin == (0, 0):
+        return layout
+    return replace(layout, pose=scale_pose(layout.pose, s, origin))

@@ -33,7 +33,15 @@ from detection.board import (
     track_board_quad,
 )
 from detection.cable import CableColor, color_mask, parse_color, segment_cable
-from detection.image import check_image, frame_px, scale_layout, scale_pose, work_frame
+from detection.image import (
+    MIN_SIDE_PX,
+    WORK_SIDE_PX,
+    check_image,
+    frame_px,
+    scale_layout,
+    scale_pose,
+    work_frame,
+)
 from detection.layout import (
     DetectedShape,
     detect_components,
@@ -96,6 +104,15 @@ _DARK_COLORS = frozenset({"black"})
 BRIDGE_PX = 6.0
 #: Extra pixels allowed on top of the longest tunnel when bridging gaps in the trace.
 GAP_SLACK_PX = 25.0
+#: A board not found in a frame, or spanning less than this share of the working size in a
+#: frame larger than it, is looked for ``ZOOM`` times smaller and detected again in a crop of
+#: the frame around it, at up to the frame's own resolution; the frames after it are
+#: detected in that crop while the board is found in it.
+ZOOM_BELOW = 0.5
+ZOOM = 2
+#: The crop: the board's bounding box grown by this share of its size on each side (the
+#: cable around the board, the off-board ring).
+ZOOM_MARGIN = 0.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -183,15 +200,20 @@ class Detector:
         self._ambiguous: Failure | None = None
         #: where a cable would be seen on the board (``assemble.open_board``), per layout
         self._open: tuple[Layout, shapely.Geometry] | None = None
-        #: the last frame's pixel size in working pixels (``work_frame``)
+        #: the last frame's pixel size in working pixels (``work_frame``), and where its
+        #: working window starts in the frame (x, y): a crop round a small board
         self._scale = 1.0
+        self._origin = (0, 0)
+        #: the crop (x0, y0, x1, y1) frame px the frames are detected in, or None
+        self._window: tuple[int, int, int, int] | None = None
 
     @property
     def detections(self) -> tuple[BoardPose, tuple[DetectedShape, ...]] | None:
         """Return the raw component detections of the cached layout and the pose they are
         in (board frame mm under that pose), or None before the first layout."""
         c = self._cache
-        return None if c is None else (scale_pose(c.shapes_pose, self._scale), c.shapes)
+        return None if c is None else \
+            (scale_pose(c.shapes_pose, self._scale, self._origin), c.shapes)
 
     # --- stages ---------------------------------------------------------------------------
 
@@ -421,23 +443,81 @@ class Detector:
             The detection, with the cable's ``points_mm`` in the board frame and per-stage
             ``times_ms`` ("check", "board", "layout", "cable", "path", "total"), or a Failure
             (bad image, NO_BOARD, LAYOUT_MISMATCH, NO_CABLE, AMBIGUOUS_CABLE,
-            CABLE_OFF_BOARD). A frame larger than ``image.WORK_SIDE_PX`` is detected shrunk to it;
-            the pixels returned are the frame's own.
+            CABLE_OFF_BOARD). A frame larger than ``image.WORK_SIDE_PX`` is detected shrunk to it,
+            a small board in a crop round it (``ZOOM_BELOW``); the pixels returned are the
+            frame's own.
         """
         times: dict[str, float] = {}
         t_all = t = time.perf_counter_ns()
         img = check_image(image)
         if isinstance(img, Failure):
             return img
-        img, s = work_frame(img)
-        self._scale = s
+        if self._window is not None:
+            res = self._detect_in(img, self._window, times, t, t_all)
+            if not _no_board(res):
+                return res
+            self._window, self._cache = None, None  # the board left the crop: look again
+        fresh = self._cache is None
+        res = self._detect_in(img, None, times, t, t_all)
+        window = self._zoom_window(img, res, fresh)
+        if window is None:
+            return res
+        kept = self._cache, self._ambiguous, self._color, self._scale, self._origin
+        self._cache = None
+        zoomed = self._detect_in(img, window, times, t, t_all)
+        if isinstance(zoomed, FrameDetection) or (isinstance(res, Failure) and
+                                                  not _no_board(zoomed)):
+            self._window = window
+            return zoomed
+        self._cache, self._ambiguous, self._color, self._scale, self._origin = kept
+        return res
+
+    def _detect_in(self, img: U8Image, window: tuple[int, int, int, int] | None,
+                   times: dict[str, float], t: int, t_all: int) -> FrameDetection | Failure:
+        """Detect in the frame, or in its crop ``window``, at the working size; return the
+        result in the frame's own pixels."""
+        x0, y0 = (0, 0) if window is None else window[:2]
+        crop = img if window is None else img[window[1]:window[3], window[0]:window[2]]
+        work, s = work_frame(np.ascontiguousarray(crop))
+        self._scale, self._origin = s, (x0, y0)
         times["check"] = _ms(t)
-        res = self._detect(img, times, t_all)
-        if isinstance(res, Failure) or s == 1.0:
+        res = self._detect(work, times, t_all)
+        if isinstance(res, Failure) or (s == 1.0 and window is None):
             return res
         c = res.cable
-        cable = replace(c, points_px=frame_px(c.points_px, s), length_px=c.length_px * s)
-        return replace(res, layout=scale_layout(res.layout, s), cable=cable)
+        cable = replace(c, points_px=frame_px(c.points_px, s, (x0, y0)),
+                        length_px=c.length_px * s)
+        return replace(res, layout=scale_layout(res.layout, s, (x0, y0)), cable=cable)
+
+    def _zoom_window(self, img: U8Image, res: FrameDetection | Failure, fresh: bool
+                     ) -> tuple[int, int, int, int] | None:
+        """Return the crop (x0, y0, x1, y1) frame px to detect a small board in, or None.
+
+        A board not found is looked for ``ZOOM`` times smaller in the working frame; a board
+        found on its first frame (``fresh``; with or without its cable) in a frame larger
+        than the working size is zoomed in on when it spans less than ``ZOOM_BELOW`` of the
+        working size.
+        """
+        if _no_board(res):
+            work, s = work_frame(img)
+            quads = find_board_quads(work, zoom=ZOOM)
+            if isinstance(quads, Failure):
+                return None
+            corners = frame_px(quads[0], s)
+        else:
+            if not fresh or self._scale == 1.0 or self._cache is None:
+                return None
+            corners = frame_px(self._cache.corners_px, self._scale, self._origin)
+            if np.ptp(corners, axis=0).max() >= ZOOM_BELOW * WORK_SIDE_PX * self._scale:
+                return None
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+        grow = ZOOM_MARGIN * (hi - lo)
+        h, w = img.shape[:2]
+        x0, y0 = (max(0, math.floor(v)) for v in lo - grow)
+        x1, y1 = min(w, math.ceil(hi[0] + grow[0])), min(h, math.ceil(hi[1] + grow[1]))
+        if (x1 - x0) * (y1 - y0) >= 0.8 * w * h or min(x1 - x0, y1 - y0) < MIN_SIDE_PX:
+            return None  # no smaller than the frame
+        return (x0, y0, x1, y1)
 
     def _detect(self, img: U8Image, times: dict[str, float],
                 t_all: int) -> FrameDetection | Failure:
@@ -531,6 +611,10 @@ class Detector:
         length_px = float(np.hypot(*np.diff(px, axis=0).T).sum()) if len(px) > 1 else 0.0
         return Centreline(points_px=px, points_mm=mm, length_px=length_px,
                           length_mm=best.length, confidence=best.confidence)
+
+
+def _no_board(res: FrameDetection | Failure) -> bool:
+    return isinstance(res, Failure) and res.reason is FailureReason.NO_BOARD
 
 
 def _heads_out(mm: FloatArray, at_start: bool, size: tuple[float, float]) -> bool:

@@ -89,6 +89,45 @@ def test_a_large_frame_is_detected_at_the_working_size_in_its_own_pixels(
         assert np.allclose(det.detections[0].corners_px, pose.corners_px, atol=3)
 
 
+def test_a_small_board_in_a_large_frame_is_detected_in_a_crop_round_it(
+        board: BoardSpec, scenes: list[Scene]) -> None:
+    # The rendered scene in the middle of a 3840 x 2160 frame (the table stretched round
+    # it): at the working size the board spans a sixth of the frame and was not found
+    # (NO_BOARD in 8 of 8 scenes); found 2x smaller, it is detected in a crop at the frame's
+    # own pixels, and so is the next frame, until the board leaves the crop.
+    graph = build_graph(board)
+    for scene in scenes:
+        h, w = scene.image.shape[:2]
+        top, left = (2160 - h) // 2, (3840 - w) // 2
+        big = cv2.copyMakeBorder(scene.image, top, 2160 - h - top, left, 3840 - w - left,
+                                 cv2.BORDER_REPLICATE)
+        det = Detector(board, color=scene.color)
+        small = Detector(board, color=scene.color).detect(scene.image)
+        assert isinstance(small, FrameDetection)
+        at = np.array([left, top], np.float64)  # the scene's corner in the frame
+        for frame in (big, big):
+            res = det.detect(frame)
+            assert isinstance(res, FrameDetection), res
+            assert det._window is not None
+            d = shapely.distance(shapely.LineString(scene.path_px + at),
+                                 shapely.points(res.cable.points_px))
+            assert float(np.mean(d)) < 2.0
+            assert np.abs(res.layout.pose.corners_px - (small.layout.pose.corners_px + at)
+                          ).max() < 1.0
+            pose = res.layout.pose
+            assert np.allclose(pose.px_to_mm(res.cable.points_px), res.cable.points_mm,
+                               atol=1e-6)
+            assert encode_path(graph, res.cable.points_mm).sequence == \
+                encode_path(graph, small.cable.points_mm).sequence
+        # the board moved out of the crop: it is looked for, and found, anew
+        moved = np.roll(big, (-top + 20, -left + 30), axis=(0, 1))
+        res = det.detect(moved)
+        assert isinstance(res, FrameDetection), res
+        at = np.array([30.0, 20.0])
+        assert np.abs(res.layout.pose.corners_px - (small.layout.pose.corners_px + at)
+                      ).max() < 1.0
+
+
 def test_layout_is_cached_while_the_board_is_still(board: BoardSpec, scenes: list[Scene]) -> None:
     scene = scenes[0]
     det = Detector(board, color=scene.color)
