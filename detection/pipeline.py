@@ -107,7 +107,7 @@ GAP_SLACK_PX = 25.0
 #: A board not found in a frame, or spanning less than this share of the working size in a
 #: frame larger than it, is looked for ``ZOOM`` times smaller and detected again in a crop of
 #: the frame around it, at up to the frame's own resolution; the frames after it are
-#: detected in that crop while the board is found in it.
+#: detected in that crop while they give a detection there.
 ZOOM_BELOW = 0.5
 ZOOM = 2
 #: The crop: the board's bounding box grown by this share of its size on each side (the
@@ -454,9 +454,11 @@ class Detector:
             return img
         if self._window is not None:
             res = self._detect_in(img, self._window, times, t, t_all)
-            if not _no_board(res):
+            if isinstance(res, FrameDetection):
                 return res
-            self._window, self._cache = None, None  # the board left the crop: look again
+            # the board left the crop, or another frame's board is in part of it: the frame
+            # is looked at whole again
+            self._window, self._cache = None, None
         fresh = self._cache is None
         res = self._detect_in(img, None, times, t, t_all)
         window = self._zoom_window(img, res, fresh)
