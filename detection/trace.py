@@ -5,7 +5,8 @@ bending is least, so each cable goes straight through the crossings, and a cable
 itself stays one path. Two cables lying side by side on one stretch of skeleton each get a
 lane, moved onto their own centre. End points whose positions and directions line up are
 bridged, so a cable hidden under a tunnel or a component comes back whole; a cable leaving the
-image at a shallow angle is followed straight on to where its centre leaves.
+image at a shallow angle is followed straight on to where its centre leaves; a cable that ends
+in a crossing is run on to its tip when that sticks out beyond the cable it crosses.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from detection.bending import angle as _angle
 from detection.bending import arclen as _arclen
 from detection.bending import fit_direction as _fit_direction
 from detection.bending import hermite as _hermite
+from detection.bending import rotate as _rotate
 from detection.crossings import resolve
-from detection.lanes import Lane
+from detection.lanes import ArmGeom, Lane
 from detection.rings import open_rings
 from detection.skeleton import (
     SkeletonGraph,
@@ -226,6 +228,8 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
         lane = start
         closed = False
         here = kept(lane)
+        if start[:2] in geoms and start not in link:
+            parts.append(_across(geoms[start[:2]], g)[::-1])
         while True:
             eid, side, copy = lane
             used[eid] = used.get(eid, 0) + 1
@@ -233,6 +237,8 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
             out_lane = (eid, 1 - side, copy)
             nxt = link.get(out_lane)
             if nxt is None:
+                if out_lane[:2] in geoms:
+                    parts.append(_across(geoms[out_lane[:2]], g))
                 break
             if nxt == start or full(nxt[0]):
                 closed = nxt == start
@@ -261,6 +267,55 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
             pc.factors.append(0.7)
             pieces.append(pc)
     return [pc for pc in pieces if len(pc.rc) >= 2]
+
+
+#: The tip of a cable that ends in a crossing (``_across``): the lines tried, within this
+#: angle (deg) of the arm's heading, and their number.
+_ACROSS_DEG = 35.0
+_ACROSS_LINES = 15
+#: ... and the mask across the line just inside the tip, at most this many cable widths.
+_ACROSS_WIDE = 1.5
+
+
+def _across(geom: ArmGeom, g: SkeletonGraph) -> FloatArray:
+    """Return the (K, 2) rc run of an unpaired arm's cable on across its crossing to its tip.
+
+    An arm left unpaired in a crossing region is a cable that ends in it, and the region
+    cut away its tip. When the mask goes on along a line from the anchor near the arm's
+    heading (within ``_ACROSS_DEG``: the cable may bend) past the far side of the region and
+    ends there in a tip (no wider across than a cable: not the side of a band), that is the
+    tip sticking out beyond the cable it crosses, too short a branch to survive as an arm:
+    the run goes to it along the longest such line. Else the tip lies in the blob and the
+    run is empty (the path ends at the anchor, as cut).
+    """
+    hw = max(geom.halfwidth, 1.0)
+    least = 2.0 * geom.trim_px - hw  # the far side of the region, less a half width
+    most = 2.0 * geom.trim_px + 2.0 * hw
+    steps = np.arange(0.5, most, 0.5)
+    across = np.arange(-3.0 * hw, 3.0 * hw + 0.25, 0.5)
+    mid = len(across) // 2
+    best: FloatArray | None = None
+    for theta in np.deg2rad(np.linspace(-_ACROSS_DEG, _ACROSS_DEG, _ACROSS_LINES)):
+        d = _rotate(-geom.out_dir, float(theta))
+        line = geom.anchor + steps[:, None] * d
+        on = g.halfwidth_along(line) > 0.0
+        n = int(np.argmin(on))  # 0 when the line never leaves the mask: along a cable
+        if n == 0 or 0.5 * n < least or (best is not None and n <= len(best)):
+            continue
+        # A tip ends the mask ahead and 60 deg to both sides; out of a band's side at a
+        # slant, the band goes on to one side.
+        ahead = line[n - 1] + hw * np.stack([_rotate(d, a) for a in (-np.pi / 3, np.pi / 3)])
+        if (g.halfwidth_along(ahead) > 0.0).any():
+            continue
+        # Just inside the end, the mask across the line is no wider than a cable there (a
+        # band's side the line leaves runs on along it).
+        cut = g.halfwidth_along(line[n - 1] - 0.5 * hw * d
+                                + across[:, None] * np.array([-d[1], d[0]])) > 0.0
+        off = np.flatnonzero(~cut)
+        left, right = off[off < mid], off[off > mid]
+        if len(left) and len(right) and 0.5 * (right[0] - left[-1] - 1) <= _ACROSS_WIDE * 2.0 * hw:
+            best = line[:n]
+    return np.zeros((0, 2)) if best is None else best
 
 
 def _lane_offset(g: SkeletonGraph, rc: FloatArray, copy: int, cable_hws: list[float]) -> FloatArray:
