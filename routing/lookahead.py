@@ -461,7 +461,10 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     lowest predicted remaining modified-Levenshtein cost wins, ties broken by
     ``SHAPE_WEIGHT`` times the predicted cable's mean distance (mm) to the goal path, then
     by order (the paper's move first). When no candidate is predicted to lower the cost, the
-    paper's move. Moves already seen to change nothing are skipped, and so are the moves
+    paper's move; but when the model predicts that it leaves the sequence as it is, the best
+    move predicted to change the sequence without raising the cost (on a plateau the paper's
+    move that changes nothing was repeated for several actions, model and world agreeing).
+    Moves already seen to change nothing are skipped, and so are the moves
     whose ``place_key`` is in ``tabu``; a move predicted to reach the goal is taken at once.
     At a plan cost of at most ``ANCHOR_COST``, each move is scored first with the cable held
     in the goal tunnels it runs through (:func:`anchored`), then as it is.
@@ -489,6 +492,9 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     fallback = cands[0] if cands else first
     best = Choice(fallback, plan.cost, 0)
     best_score = math.inf
+    stalls = False  # the fallback is predicted to leave the sequence as it is
+    moving: Choice | None = None  # the best move predicted to change the sequence
+    moving_score = math.inf
     n = 0
     for m in cands:
         k = m.key()
@@ -501,12 +507,18 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         raw, _, _ = align(enc.sequence, goal.sequence, tunnel_min=graph.n_regions)
         score = float(raw) + SHAPE_WEIGHT * min(shape_distance(out, gpath),
                                                 shape_distance(out[::-1], gpath))
+        same = enc.sequence in (current.sequence, current.sequence[::-1])
+        stalls = stalls or (same and m is fallback)
         if score < best_score:
             best, best_score = Choice(m, float(raw), 0), score
+        if not same and raw <= plan.cost and score < moving_score:
+            moving, moving_score = Choice(m, float(raw), 0), score
         if raw == 0:
             break
-    if best.predicted_cost >= plan.cost:  # nothing is predicted to help: the paper's move
-        best = Choice(fallback, plan.cost, 0)
+    if best.predicted_cost >= plan.cost:  # nothing is predicted to help: the paper's move,
+        # unless it is foreseen to change nothing: a sure wasted action against a move that
+        # at least changes the state at no predicted cost
+        best = moving if stalls and moving is not None else Choice(fallback, plan.cost, 0)
     return Choice(best.move, best.predicted_cost, n)
 
 
