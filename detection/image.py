@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from data.types import BoardPose, Failure, FailureReason, Layout
+from data.types import BoardPose, Centreline, Failure, FailureReason, Layout
 
 U8Image = npt.NDArray[np.uint8]
 
@@ -127,6 +127,11 @@ def frame_px(points_px: npt.NDArray[np.float64], s: float,
     """
     out: npt.NDArray[np.float64] = points_px * s + (0.5 * (s - 1.0) + np.asarray(origin))
     return out
+
+
+def frame_centreline(c: Centreline, s: float, origin: tuple[int, int] = (0, 0)) -> Centreline:
+    """Return a working frame's centreline in the frame's own pixels (``frame_px``)."""
+    return replace(c, points_px=frame_px(c.points_px, s, origin), length_px=c.length_px * s)
 
 
 def scale_pose(pose: BoardPose, s: float, origin: tuple[int, int] = (0, 0)) -> BoardPose:

@@ -22,7 +22,7 @@ from detection.cable import (
     with_loose,
 )
 from detection.contrast import LIT_REACH_PX
-from detection.image import WORK_SIDE_PX, frame_px, work_frame
+from detection.image import WORK_SIDE_PX, frame_centreline, work_frame
 from detection.pieces import (
     SQUARE3,
     BoolArray,
@@ -68,9 +68,7 @@ def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
         work, s = work_frame(img, side)
         paths, _ = _trace(work, color)
     if s != 1.0:
-        paths = [Centreline(frame_px(p.points_px, s), None, p.length_px * s, None,
-                            p.confidence)
-                 for p in paths]
+        paths = [frame_centreline(p, s) for p in paths]
     return sorted(paths, key=lambda p: -p.length_px)
 
 
@@ -92,8 +90,7 @@ def trace_large_mask(mask: BoolArray) -> list[Centreline]:
     small = cv2.resize(m.view(np.uint8) * np.uint8(255), (round(m.shape[1] * k),
                        round(m.shape[0] * k)), interpolation=cv2.INTER_AREA) > 127
     s = m.shape[1] / small.shape[1]
-    return [Centreline(frame_px(p.points_px, s), None, p.length_px * s, None, p.confidence)
-            for p in trace_mask(small)]
+    return [frame_centreline(p, s) for p in trace_mask(small)]
 
 
 def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:

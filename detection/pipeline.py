@@ -37,6 +37,7 @@ from detection.image import (
     MIN_SIDE_PX,
     WORK_SIDE_PX,
     check_image,
+    frame_centreline,
     frame_px,
     scale_layout,
     scale_pose,
@@ -486,10 +487,8 @@ class Detector:
         res = self._detect(work, times, t_all)
         if isinstance(res, Failure) or (s == 1.0 and window is None):
             return res
-        c = res.cable
-        cable = replace(c, points_px=frame_px(c.points_px, s, (x0, y0)),
-                        length_px=c.length_px * s)
-        return replace(res, layout=scale_layout(res.layout, s, (x0, y0)), cable=cable)
+        return replace(res, layout=scale_layout(res.layout, s, (x0, y0)),
+                       cable=frame_centreline(res.cable, s, (x0, y0)))
 
     def _zoom_window(self, img: U8Image, res: FrameDetection | Failure, fresh: bool
                      ) -> tuple[int, int, int, int] | None:
