@@ -34,10 +34,9 @@ from batch.inputs import Frame, SourceKind, iter_source_frames, list_sources
 from data.board import BoardSpec, Circle, ComponentKind, Rect, shape_outline
 from data.errors import InputError
 from data.synth import project_ellipse
-from data.types import Failure, FailureReason, FrameDetection, Layout
-from detection.board import find_board, find_board_quad
-from detection.image import frame_px, scale_layout, scale_pose, work_frame
-from detection.layout import detect_layout
+from data.types import BoardPose, Failure, FailureReason, FrameDetection, Layout
+from detection.board import find_board_quad
+from detection.image import frame_px, work_frame
 from detection.pipeline import Detector
 from routing.encode import encode_path
 from routing.graph import build_graph
@@ -509,26 +508,27 @@ def _root(inputs: list[str]) -> str:
     return os.path.commonpath(dirs) if dirs else os.getcwd()
 
 
-def _partial(img: npt.NDArray[np.uint8], board: BoardSpec, failure: Failure
+def _partial(img: npt.NDArray[np.uint8], board: BoardSpec, failure: Failure,
+             found: tuple[BoardPose | None, Layout | None]
              ) -> tuple[Layout | None, FloatArray | None]:
     """Return what detection finds before the stage that failed: a layout, or the board quad.
 
-    For a layout mismatch the components are drawn where the spec puts them, all marked not
-    detected.
+    ``found`` is what the detector got to (``Detector.found``, frame px; a small board in a
+    large frame is found in a crop round it). For a layout mismatch the components are drawn
+    where the spec puts them, all marked not detected. With no board found, the frame is
+    searched again for a quad alone.
     """
+    pose, layout = found
+    if layout is not None:
+        return layout, None
+    if pose is not None:
+        return Layout(board, pose, {}, tuple(c.id for c in board.components)), None
     if failure.reason in (FailureReason.BAD_IMAGE, FailureReason.IMAGE_TOO_SMALL,
                           FailureReason.IMAGE_TOO_LARGE, FailureReason.BLANK_IMAGE):
         return None, None
-    work, s = work_frame(img)  # as the detector sees it; the results in the frame's pixels
-    pose = find_board(work, board)
-    if isinstance(pose, Failure):  # the quad alone, if there is one (searched again only here)
-        quad = find_board_quad(work)
-        return None, None if isinstance(quad, Failure) else \
-            frame_px(np.asarray(quad, np.float64), s)
-    layout = detect_layout(work, pose, board)
-    if isinstance(layout, Failure):
-        return Layout(board, scale_pose(pose, s), {}, tuple(c.id for c in board.components)), None
-    return scale_layout(layout, s), None
+    work, s = work_frame(img)  # as the detector sees it; the quad in the frame's pixels
+    quad = find_board_quad(work)
+    return None, None if isinstance(quad, Failure) else frame_px(np.asarray(quad, np.float64), s)
 
 
 def detect_frames(inputs: list[str], board: BoardSpec, color: str = "auto"
@@ -563,7 +563,7 @@ def detect_frames(inputs: list[str], board: BoardSpec, color: str = "auto"
             times = dict(res.times_ms) if isinstance(res, FrameDetection) else \
                 {"total": (time.perf_counter_ns() - t0) / 1e6}
             if isinstance(res, Failure):
-                layout, quad = _partial(frame.image, board, res)
+                layout, quad = _partial(frame.image, board, res, detector.found)
                 ann = ann_from_detection(fname, (w, h), res, layout, quad)
             else:
                 assert res.cable.points_mm is not None

@@ -207,6 +207,16 @@ class Detector:
         self._origin = (0, 0)
         #: the crop (x0, y0, x1, y1) frame px the frames are detected in, or None
         self._window: tuple[int, int, int, int] | None = None
+        #: what the last frame's detection got to (working px, then frame px): the board's
+        #: pose and the layout, each None when it failed before
+        self._found: tuple[BoardPose | None, Layout | None] = (None, None)
+        self._seen: tuple[BoardPose | None, Layout | None] = (None, None)
+
+    @property
+    def found(self) -> tuple[BoardPose | None, Layout | None]:
+        """Return the board pose and the layout (frame px) the last frame's detection got to,
+        each None when it failed before it: what a failed frame still shows."""
+        return self._seen
 
     @property
     def detections(self) -> tuple[BoardPose, tuple[DetectedShape, ...]] | None:
@@ -450,6 +460,7 @@ class Detector:
         """
         times: dict[str, float] = {}
         t_all = t = time.perf_counter_ns()
+        self._seen = (None, None)
         img = check_image(image)
         if isinstance(img, Failure):
             return img
@@ -462,6 +473,7 @@ class Detector:
             self._window, self._cache = None, None
         fresh = self._cache is None
         res = self._detect_in(img, None, times, t, t_all)
+        seen = self._seen
         window = self._zoom_window(img, res, fresh)
         if window is None:
             return res
@@ -473,6 +485,7 @@ class Detector:
             self._window = window
             return zoomed
         self._cache, self._ambiguous, self._color, self._scale, self._origin = kept
+        self._seen = seen
         return res
 
     def _detect_in(self, img: U8Image, window: tuple[int, int, int, int] | None,
@@ -484,7 +497,11 @@ class Detector:
         work, s = work_frame(np.ascontiguousarray(crop))
         self._scale, self._origin = s, (x0, y0)
         times["check"] = _ms(t)
+        self._found = (None, None)
         res = self._detect(work, times, t_all)
+        pose, layout = self._found
+        self._seen = (None if pose is None else scale_pose(pose, s, (x0, y0)),
+                      None if layout is None else scale_layout(layout, s, (x0, y0)))
         if isinstance(res, Failure) or (s == 1.0 and window is None):
             return res
         return replace(res, layout=scale_layout(res.layout, s, (x0, y0)),
@@ -536,12 +553,14 @@ class Detector:
         times["board"] = _ms(t)
         if isinstance(pose, Failure):
             return pose
+        self._found = (pose, None)
         t = time.perf_counter_ns()
         got = self._layout(img, pose)
         times["layout"] = _ms(t)
         if isinstance(got, Failure):
             return got
         cache, mask = got
+        self._found = (cache.layout.pose, cache.layout)
         if self._ambiguous is not None:
             return self._ambiguous
         t = time.perf_counter_ns()

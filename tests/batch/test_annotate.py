@@ -30,6 +30,7 @@ from batch.annotate import (
     ImageAnn,
     ann_from_truth,
     box_corners,
+    detect_frames,
     rotated_box,
 )
 from batch.cli import main
@@ -385,6 +386,30 @@ def test_annotate_cli_with_a_failed_frame(scenes: tuple[Path, list[dict[str, Any
                  str(tmp_path / "imp")]) == 0
     assert sorted(p.name for p in (tmp_path / "imp" / "truth").iterdir()) == ["a.json",
                                                                              "grey.json"]
+
+
+def test_a_failed_frame_keeps_the_layout_of_a_small_board_in_a_large_frame(
+        tmp_path: Path) -> None:
+    # A 1280 x 720 scene in the middle of a 3840 x 2160 frame, traced for a colour it does not
+    # have: the detector finds the board in a crop round it, and the failed frame's
+    # annotation keeps that board and its components (it had neither: the partial result was
+    # searched for again in the whole frame shrunk to the working size, where the board is
+    # too small).
+    scene = render_scene(BOARD, np.random.default_rng([7, 0]))
+    h, w = scene.image.shape[:2]
+    top, left = (2160 - h) // 2, (3840 - w) // 2
+    big = cv2.copyMakeBorder(scene.image, top, 2160 - h - top, left, 3840 - w - left,
+                             cv2.BORDER_REPLICATE)
+    path = tmp_path / "big.png"
+    assert cv2.imwrite(str(path), big)
+    wrong = "green" if scene.color != "green" else "red"
+    (got,) = detect_frames([str(path)], BOARD, color=wrong)
+    ann = got.ann
+    assert ann.failure is not None
+    assert ann.board_corners_px is not None
+    truth = np.asarray(scene_truth(scene)["board_corners_px"]) + [left, top]
+    assert np.abs(ann.board_corners_px - truth).max() < 1.5
+    assert all(c.detected for c in ann.components)
 
 
 # --- bad input --------------------------------------------------------------------------------
