@@ -7,7 +7,6 @@ component pixels the cable segmentation leaves out.
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from dataclasses import dataclass, replace
@@ -18,15 +17,14 @@ import numpy as np
 import numpy.typing as npt
 import shapely
 
-from data.board import BoardSpec, shape_outline
+from data.board import BoardSpec
 from data.errors import InputError
 from data.types import BoardPose, Centreline, Failure, FailureReason, FrameDetection, Layout
-from detection.assemble import Piece, assemble, end_direction, open_board
+from detection.assemble import Piece, assemble, open_board
 from detection.board import (
     BoardTemplate,
     find_board_quads,
     free_orientation,
-    grow_shape,
     make_template,
     orient_quads,
     pose_from_corners,
@@ -49,6 +47,7 @@ from detection.layout import (
     layout_free_from_shapes,
     layout_from_shapes,
 )
+from detection.search import SearchMasks, board_pieces, search_masks
 from detection.stubs import tunnel_stubs
 from detection.trace import PHOTO_MASKS, trace_mask
 
@@ -57,29 +56,6 @@ U8Image = npt.NDArray[np.uint8]
 
 #: The board counts as not moved when no corner moved more than this (px).
 STABLE_PX = 1.5
-#: Components are left out of the cable search grown by this (mm).
-EXCLUDE_GROW_MM = 2.5
-#: The cable is searched for on the board, this far (mm) inside its edge (the dark rim and
-#: the board's shadow on the table look like cables to a colour segmentation).
-EDGE_INSET_MM = 1.5
-#: A path end leaves the board when the cable mask reaches the board's edge within this
-#: distance (mm) of it.
-LEAVE_MM = 10.0
-#: ... and its traced end is at most this far (mm) inside the board edge (the skeleton of a
-#: cable cut by the searched edge ends about half a cable width inside it; one that ends
-#: near the edge, or runs along it, ends further in).
-LEAVE_EDGE_MM = 3.2
-#: ... or at most this far (mm) when it runs out towards the edge: the cosine between its
-#: direction over its last ``LEAVE_RUN_MM`` and the edge's outward normal is at least
-#: ``LEAVE_COS`` (a wide cable cut by the edge ends up to about half its width further in; a
-#: cable that ends near the edge or runs along it does not head out).
-LEAVE_EDGE_FAR_MM = 4.7
-LEAVE_RUN_MM = 16.0
-LEAVE_COS = 0.5
-#: Width (px) of the band along the inset board edge that tells a cable leaving the board.
-EDGE_BAND_PX = 3
-#: A cable seen only between these distances (mm) outside the board is CABLE_OFF_BOARD.
-RING_MM = (12.0, 80.0)
 #: Assembled paths shorter than this (mm) are not a cable (a shadow edge, a speck).
 MIN_CABLE_MM = 80.0
 #: ... unless it leaves the board, the cable being seen on the table around it, and is this long.
@@ -100,9 +76,6 @@ _CONTRAST_COLORS = frozenset({"white", "grey", "gray"})
 CONTRAST_EXTRA_ASPECT = 2.5
 #: Colours also looked for by their contrast to the board when their colour class finds no cable.
 _DARK_COLORS = frozenset({"black"})
-#: A traced path is cut where it runs this far (px) off the cable mask between two stretches
-#: on it (a gap the tracer bridged).
-BRIDGE_PX = 6.0
 #: Extra pixels allowed on top of the longest tunnel when bridging gaps in the trace.
 GAP_SLACK_PX = 25.0
 #: A board not found in a frame, or spanning less than this share of the working size in a
@@ -114,25 +87,6 @@ ZOOM = 2
 #: The crop: the board's bounding box grown by this share of its size on each side (the
 #: cable around the board, the off-board ring).
 ZOOM_MARGIN = 0.5
-
-
-@dataclass(frozen=True, eq=False)
-class _Masks:
-    """Where the cable is searched for, in a window of the frame.
-
-    Attributes:
-        roi: (x0, y0, x1, y1) px, the board's window.
-        exclude: (y1 - y0, x1 - x0) bool, left out of the cable search (off the board,
-            components).
-        edge: the same shape, the band along the inside of the searched board's edge.
-        ring_roi, ring: the window and left-out mask of the off-board search.
-    """
-
-    roi: tuple[int, int, int, int]
-    exclude: npt.NDArray[np.bool_]
-    edge: npt.NDArray[np.bool_]
-    ring_roi: tuple[int, int, int, int]
-    ring: npt.NDArray[np.bool_]
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,7 +109,7 @@ class _Cache:
 
     corners_px: FloatArray
     layout: Layout
-    masks: _Masks
+    masks: SearchMasks
     max_gap_px: float
     shapes: tuple[DetectedShape, ...]  # the raw detections, board frame of ``shapes_pose``
     shapes_pose: BoardPose
@@ -257,7 +211,7 @@ class Detector:
                 np.hypot(*(pose.corners_px - c.corners_px).T).max() <= STABLE_PX:
             return c, None
         shape = img.shape[:2]
-        first = self._search_masks(shape, pose, self.board)
+        first = search_masks(shape, pose, self.size_mm, self.board)
         roi = first.roi
         if self.color == "auto":
             self._resolve_color(img, roi, first.exclude)
@@ -280,7 +234,7 @@ class Detector:
             layout = layout_from_shapes(shapes, pose, self.board, score)
         if isinstance(layout, Failure):
             return layout
-        masks = self._search_masks(shape, layout.pose, layout.board)
+        masks = search_masks(shape, layout.pose, self.size_mm, layout.board)
         if self.board is None or masks.roi != roi:
             # the detected components (detect mode) or the window changed: search again
             mask = self._segment(img, masks.roi, masks.exclude)
@@ -289,50 +243,6 @@ class Detector:
                        tuple(shapes), pose)
         self._cache = cache
         return cache, mask
-
-    def _search_masks(self, shape: tuple[int, ...], pose: BoardPose,
-                      board: BoardSpec | None) -> _Masks:
-        """Return the cable search window and masks, and the off-board (ring) ones.
-
-        The cable search covers the board's bounding box and leaves out everything but the
-        board (inset by ``EDGE_INSET_MM``) and its components (grown by
-        ``EXCLUDE_GROW_MM``); the off-board search covers the ring ``RING_MM`` only.
-        """
-        h, w = int(shape[0]), int(shape[1])
-        bw, bh = self.size_mm
-
-        def box(m: float) -> FloatArray:
-            return _densify_px(pose, np.array([[-m, -m], [bw + m, -m], [bw + m, bh + m],
-                                               [-m, bh + m]]))
-
-        def window(poly: FloatArray) -> tuple[int, int, int, int]:
-            x0 = max(0, math.floor(float(poly[:, 0].min())) - 2)
-            y0 = max(0, math.floor(float(poly[:, 1].min())) - 2)
-            x1 = min(w, math.ceil(float(poly[:, 0].max())) + 3)
-            y1 = min(h, math.ceil(float(poly[:, 1].max())) + 3)
-            return (x0, y0, x1, y1) if x1 - x0 >= 8 and y1 - y0 >= 8 else (0, 0, w, h)
-
-        def fill(mask: U8Image, win: tuple[int, int, int, int], poly_px: FloatArray,
-                 value: int) -> None:
-            off = np.array(win[:2], np.float64)
-            cv2.fillPoly(mask, [np.round((poly_px - off) * 16).astype(np.int32)], value,
-                         cv2.LINE_8, shift=4)
-
-        board_px = box(-EDGE_INSET_MM)
-        roi = window(board_px)
-        keep = np.zeros((roi[3] - roi[1], roi[2] - roi[0]), np.uint8)
-        fill(keep, roi, board_px, 255)
-        inner = cv2.erode(keep, np.ones((2 * EDGE_BAND_PX + 1, 2 * EDGE_BAND_PX + 1), np.uint8))
-        edge = (keep > 0) & (inner == 0)
-        for comp in board.components if board is not None else ():
-            outline = shape_outline(grow_shape(comp.shape, EXCLUDE_GROW_MM), sides=32)
-            fill(keep, roi, pose.mm_to_px(outline), 0)
-        outer = box(RING_MM[1])
-        ring_roi = window(outer)
-        ring = np.zeros((ring_roi[3] - ring_roi[1], ring_roi[2] - ring_roi[0]), np.uint8)
-        fill(ring, ring_roi, outer, 255)
-        fill(ring, ring_roi, box(RING_MM[0]), 0)
-        return _Masks(roi, keep == 0, edge, ring_roi, ring == 0)
 
     def _max_gap_px(self, layout: Layout) -> float:
         """Return the longest gap (px) the tracer may bridge: the longest tunnel, plus slack."""
@@ -583,29 +493,13 @@ class Detector:
               cache: _Cache) -> Centreline | Failure:
         """Assemble the traced pieces (``detection.assemble``), choose the cable, map to mm.
 
-        A piece end leaves the board when the cable mask reaches the searched board's edge
-        within ``LEAVE_MM`` of it and the traced end is within ``LEAVE_EDGE_MM`` of the edge.
-        Stubs beyond tunnel mouths (``detection.stubs``) join the pieces.
+        The pieces' ends that leave the board are flagged (``search.board_pieces``). Stubs
+        beyond tunnel mouths (``detection.stubs``) join the pieces.
         """
         layout = cache.layout
         pose = layout.pose
         size = (layout.board.width_mm, layout.board.height_mm)
-        x0, y0 = cache.masks.roi[0], cache.masks.roi[1]
-        mask = found.mask
-        touch = np.argwhere(mask & cache.masks.edge)[:, ::-1] + np.array([x0, y0], np.float64)
-        scale = _px_per_mm(pose, size)
-        pieces = []
-        grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-        for p in [q for path in paths for q in _split_at_bridges(path, grown, (x0, y0))]:
-            leaves = [False, False]
-            if len(touch):
-                for k, end in enumerate((p.points_px[0], p.points_px[-1])):
-                    d = np.hypot(*(touch - end).T).min()
-                    leaves[k] = bool(d <= LEAVE_MM * scale)
-            mm = pose.px_to_mm(p.points_px)
-            for k in (0, 1):
-                leaves[k] = leaves[k] and _heads_out(mm, k == 0, size)
-            pieces.append(Piece(mm, p.confidence, leaves))
+        pieces = board_pieces(paths, found.mask, cache.masks, pose, size)
         pieces += [Piece(stub, 0.5) for stub in tunnel_stubs(
             img, cache.masks.exclude, cache.masks.roi, layout, self._color,
             found.by_contrast, [p.mm for p in pieces])]
@@ -635,73 +529,3 @@ class Detector:
 
 def _no_board(res: FrameDetection | Failure) -> bool:
     return isinstance(res, Failure) and res.reason is FailureReason.NO_BOARD
-
-
-def _heads_out(mm: FloatArray, at_start: bool, size: tuple[float, float]) -> bool:
-    """Return whether a path (N, 2) mm whose cable mask reaches the board edge near one end
-    leaves the board there: that end is within ``LEAVE_EDGE_MM`` of the edge, or within
-    ``LEAVE_EDGE_FAR_MM`` and heading out across it."""
-    end = mm[0] if at_start else mm[-1]
-    gaps = np.array([end[0], size[0] - end[0], end[1], size[1] - end[1]])
-    k = int(np.argmin(gaps))
-    if float(gaps[k]) <= LEAVE_EDGE_MM:
-        return True
-    if float(gaps[k]) > LEAVE_EDGE_FAR_MM:
-        return False
-    normal = np.zeros(2)
-    normal[k // 2] = -1.0 if k % 2 == 0 else 1.0
-    return float(end_direction(mm, at_start, LEAVE_RUN_MM) @ normal) >= LEAVE_COS
-
-
-def _split_at_bridges(path: Centreline, mask: npt.NDArray[np.bool_], off: tuple[int, int]
-                      ) -> list[Centreline]:
-    """Cut a traced path where it runs off ``mask`` (the cable mask grown by 1 px, of the
-    window at ``off`` px) between two stretches on it.
-
-    The tracer bridges aligned ends across gaps one joint at a time, by shape alone; the
-    assembly, which knows the tunnels, the components and the board's edge, decides those
-    joints again in its global choice.
-    """
-    pts = path.points_px
-    h, w = mask.shape
-    xy = np.round(pts - np.array(off, np.float64)).astype(np.int64)
-    inside = (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
-    on = np.zeros(len(pts), np.bool_)
-    on[inside] = mask[xy[inside, 1], xy[inside, 0]]
-    if not on.any():
-        return [path]
-    # the runs of points off the mask between two points on it; the ends stay (a path is
-    # continued past the mask's edge where the cable leaves the image)
-    idx = np.flatnonzero(on)
-    cuts = []
-    for k, j in itertools.pairwise(idx):
-        if j - k > 1 and float(np.hypot(*np.diff(pts[k:j + 1], axis=0).T).sum()) >= BRIDGE_PX:
-            cuts.append((k + 1, j))
-    if not cuts:
-        return [path]
-    bounds = [0] + [c for cut in cuts for c in cut] + [len(pts)]
-    out = [pts[bounds[i]:bounds[i + 1]] for i in range(0, len(bounds), 2)]
-    return [Centreline(q, None, float(np.hypot(*np.diff(q, axis=0).T).sum()), None,
-                       path.confidence) for q in out if len(q) >= 2]
-
-
-def _px_per_mm(pose: BoardPose, size: tuple[float, float]) -> float:
-    """Return the mean image scale over the board, px per mm."""
-    w, h = size
-    c = pose.corners_px
-    sides = np.hypot(*(c - np.roll(c, -1, axis=0)).T)
-    return float(sides.sum() / (2 * (w + h)))
-
-
-def _densify_px(pose: BoardPose, ring_mm: FloatArray, n: int = 8) -> FloatArray:
-    """Map a closed mm polygon (K, 2) to px with ``n`` points per side (lines stay lines under
-    a homography, but points behind the camera would not; dense sampling keeps the bbox sane).
-    """
-    pts = []
-    k = len(ring_mm)
-    for i in range(k):
-        a, b = ring_mm[i], ring_mm[(i + 1) % k]
-        for t in np.linspace(0, 1, n, endpoint=False):
-            pts.append(a + t * (b - a))
-    out: FloatArray = pose.mm_to_px(np.array(pts))
-    return out

@@ -13,13 +13,8 @@ from data.board import BoardSpec, board_from_dict, load_board
 from data.errors import InputError
 from data.synth import Scene, render_scene
 from data.types import Centreline, Failure, FrameDetection
-from detection.pipeline import (
-    LEAVE_EDGE_FAR_MM,
-    LEAVE_EDGE_MM,
-    Detector,
-    _heads_out,
-    _split_at_bridges,
-)
+from detection.pipeline import Detector
+from detection.search import LEAVE_EDGE_FAR_MM, LEAVE_EDGE_MM, heads_out, split_at_bridges
 from detection.stubs import tunnel_stubs
 from routing.encode import encode_path
 from routing.graph import build_graph
@@ -210,13 +205,13 @@ def test_an_end_a_little_further_in_leaves_only_when_heading_out() -> None:
     heading = np.array([1.0, -0.3]) / np.hypot(1.0, 0.3)
     out = end - back * heading
     along = end - back * np.array([0.0, 1.0])
-    assert _heads_out(out, False, size)
-    assert _heads_out(out[::-1], True, size)
-    assert not _heads_out(along, False, size)
+    assert heads_out(out, False, size)
+    assert heads_out(out[::-1], True, size)
+    assert not heads_out(along, False, size)
     near = along + np.array([gap - 0.5 * LEAVE_EDGE_MM, 0.0])  # closer in: leaves either way
-    assert _heads_out(near, False, size)
+    assert heads_out(near, False, size)
     far = out - np.array([LEAVE_EDGE_FAR_MM, 0.0])  # too far in, even heading out
-    assert not _heads_out(far, False, size)
+    assert not heads_out(far, False, size)
 
 
 def test_pieces_of_one_crossing_cable_are_one_path(board: BoardSpec) -> None:
@@ -274,12 +269,12 @@ def test_a_path_is_cut_where_it_runs_off_the_mask() -> None:
     xs = np.arange(12.0, 188.0)
     pts = np.stack([xs, np.full_like(xs, 20.0)], axis=1) + np.array([100.0, 50.0])
     path = Centreline(pts, None, float(xs[-1] - xs[0]), None, 0.9)
-    pieces = _split_at_bridges(path, mask, (100, 50))
+    pieces = split_at_bridges(path, mask, (100, 50))
     assert len(pieces) == 2
     assert pieces[0].points_px[-1, 0] < 100 + 81
     assert pieces[1].points_px[0, 0] > 100 + 118
     mask[18:23, 80:120] = True  # no gap: one piece
-    assert len(_split_at_bridges(path, mask, (100, 50))) == 1
+    assert len(split_at_bridges(path, mask, (100, 50))) == 1
 
 
 def _stub_inputs(board: BoardSpec, path: np.ndarray) -> tuple[Any, ...]:
