@@ -154,8 +154,10 @@ def next_paper_move(plan: Plan, current: Encoding,
 #: before the mouth it goes in by (one candidate each), and lays it this far beyond the other
 #: mouth. Only the 30 mm next to the grasp are lifted: the cable dragged behind cuts the
 #: corner and, led in from the side, meets the tunnel's wall; a longer lead first draws it
-#: onto the axis (a cable coming from the side: 15 mm fails, 50 mm threads).
-THREAD_LEADS_MM = (15.0, 50.0, 80.0)
+#: onto the axis (a cable coming from the side: 15 mm fails, 50 mm threads). Whether 50 or
+#: 80 mm is enough turns on millimetres (the tail still 10-40 mm off the axis); a 140 mm lead
+#: lowered the cost in the world most often of the leads tried (docs/simulation.md).
+THREAD_LEADS_MM = (15.0, 50.0, 80.0, 140.0)
 THREAD_BEYOND_MM = 45.0
 #: The gripper takes a free end this far (mm) from its tip.
 END_GRASP_MM = 5.0
