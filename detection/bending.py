@@ -3,13 +3,15 @@
 Points and directions are (K, 2) / (2,) float64 (row, col) px; angles in radians. The
 bending cost of a pairing is that of the cubic joining two arms (an arc costs less than an
 S with the same turns); the width cost compares the arms' widths; ``off_mask`` measures how
-much of that cubic runs over a mask's background.
+much of that cubic runs over a mask's background; ``path_bending`` costs a route along the
+skeleton the same way.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import numpy.typing as npt
+from scipy.ndimage import gaussian_filter1d
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -94,7 +96,8 @@ def off_mask(dt: npt.NDArray[np.float32], a0: FloatArray, h0: FloatArray, a1: Fl
 
 
 def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
-              k0: float = 0.0, k1: float = 0.0, *, cubic: bool = True) -> float:
+              k0: float = 0.0, k1: float = 0.0, *, cubic: bool = True,
+              caps: tuple[float, float] = (MAX_CURVE_TURN, MAX_CURVE_TURN)) -> float:
     """Return the bending (rad^2) of going from a0 heading h0 to a1, arriving heading h1.
 
     With ``a`` the signed turn from h0 onto the chord and ``b`` from the chord into h1, the
@@ -103,18 +106,36 @@ def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,
     through a crowded region is not swapped for an S through a neighbour's arm. With the
     signed curvatures ``k0`` and ``k1`` (1/px, in the direction of travel) of the cable
     before a0 and after a1, a cable that keeps bending expects the chord turned by half its
-    turn along it (an arc's chord), up to ``MAX_CURVE_TURN`` at either end. ``cubic=False``:
+    turn along it (an arc's chord), up to ``caps`` (rad) at the two ends. ``cubic=False``:
     the sum of the squared turns, ``a^2 + b^2`` (an arc and an S cost the same).
     """
     chord = a1 - a0
     length = float(np.hypot(*chord))
     if length < 1.0:
         return angle(h0, h1) ** 2
-    t0 = float(np.clip(0.5 * k0 * length, -MAX_CURVE_TURN, MAX_CURVE_TURN))
-    t1 = float(np.clip(0.5 * k1 * length, -MAX_CURVE_TURN, MAX_CURVE_TURN))
+    t0 = float(np.clip(0.5 * k0 * length, -caps[0], caps[0]))
+    t1 = float(np.clip(0.5 * k1 * length, -caps[1], caps[1]))
     a = signed_angle(rotate(h0, t0), chord)
     b = signed_angle(chord, rotate(h1, -t1))
     return a * a - a * b + b * b if cubic else a * a + b * b
+
+
+def path_bending(rc: FloatArray, hw: float) -> float:
+    """Return the bending (rad^2) of a (K, 2) rc polyline, scaled as ``turn_cost``.
+
+    The energy (the sum of squared curvature along it) times a quarter of its length, as
+    the cubic's ``a^2 - a b + b^2`` is; resampled at 1 px and smoothed over the half width
+    ``hw`` (px) first, so a skeleton's pixel steps and a junction's kink of under a width
+    count little. Infinite for a polyline under 3 px.
+    """
+    s = arclen(rc)
+    if len(rc) < 3 or float(s[-1]) < 3.0:
+        return float("inf")
+    t = np.arange(0.0, float(s[-1]), 1.0)
+    pts = np.stack([np.interp(t, s, rc[:, 0]), np.interp(t, s, rc[:, 1])], axis=1)
+    d = np.diff(gaussian_filter1d(pts, max(2.0, hw), axis=0, mode="nearest"), axis=0)
+    heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    return float(np.sum(np.diff(heading) ** 2)) * float(s[-1]) / 4.0
 
 
 def width_cost(hw_a: float, hw_b: float) -> float:

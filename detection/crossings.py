@@ -19,7 +19,11 @@ unpaired (a cable ends in the blob, or a T). An edge much wider than the arms ar
 carries two cables side by side: two lanes (``detection.lanes``; an end branch beyond the
 image border is anchored at the border when the region covers it).
 The two ends of one edge (a loop of cable through its own crossing) are never paired with each
-other when the region has other arms, so the loop's cable passes the crossing twice. A shallow
+other when the region has other arms, so the loop's cable passes the crossing twice; such an
+arm is expected to keep bending further than others (``LOOP_CURVE_TURN``). With ``routes``, a
+pairing may instead follow the region's own skeleton from arm to arm when that bends less
+than the cubic (round a loop's eye that the cubic cuts across, or through two crossings
+merged into one region), and its cable is then traced along it. A shallow
 self-crossing that thinning splits into a *lens* (two 3-way junctions joined by the loop and
 by the stretch the two passes share) is resolved first, as one cable along the shared
 stretch, round the loop and along it again.
@@ -28,6 +32,7 @@ Coordinates are ``rc`` (row, col) pixels, float64.
 
 from __future__ import annotations
 
+import heapq
 import itertools
 from dataclasses import dataclass, field
 
@@ -35,9 +40,11 @@ import numpy as np
 import numpy.typing as npt
 
 from detection.bending import (
+    MAX_CURVE_TURN,
     arclen,
     fit_direction,
     off_mask,
+    path_bending,
     signed_angle,
     turn_cost,
     width_cost,
@@ -60,6 +67,14 @@ LENS_WIDTH_RATIO = 0.75
 #: cable lies on it); a tenth off costs about a 70 degree turn.
 OFF_MASK_WEIGHT = 16.0
 
+#: The largest turn (rad) that the curvature of a loop's arm (its edge returns to the region)
+#: may bring to the chord of a pairing: a loop keeps bending (``MAX_CURVE_TURN`` elsewhere).
+LOOP_CURVE_TURN = 1.2
+
+#: A route through a region's skeleton whose median half width passes this many times that
+#: of the two arms runs along a band of two cables (its skeleton lies between them): not taken.
+ROUTE_WIDTH_RATIO = 1.3
+
 #: Regions with more arms than this are paired greedily instead of exactly.
 MAX_EXACT_ARMS = 10
 
@@ -77,6 +92,8 @@ class Resolution:
         sided: the shared edges whose lanes are known by side (each end a Y of three arms, or
             a free end), so that each lane can be moved onto its cable's centre.
         regions: the lanes of each region's arms, as paired (lenses left out).
+        routes: (lane, lane) -> the (K, 2) rc skeleton from the first lane's anchor to the
+            second's, for the paired lanes whose cable follows the region's skeleton.
     """
 
     link: dict[Lane, Lane]
@@ -86,6 +103,7 @@ class Resolution:
     lanes: dict[int, int]
     sided: set[int]
     regions: list[list[Lane]] = field(default_factory=list)
+    routes: dict[tuple[Lane, Lane], FloatArray] = field(default_factory=dict)
 
 
 def matchings(k: int, forbid: set[frozenset[int]]) -> list[list[tuple[int, int]]]:
@@ -247,42 +265,69 @@ def _curvature(pts: FloatArray, hw: float) -> float:
 
 
 def pair_costs(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
-               cubic: bool = True, dt: npt.NDArray[np.float32] | None = None) -> FloatArray:
+               cubic: bool = True, dt: npt.NDArray[np.float32] | None = None,
+               routes: dict[tuple[Arm, Arm], float] | None = None,
+               loop_turn: float = MAX_CURVE_TURN) -> FloatArray:
     """Return the (k, k) cost (rad^2) of joining each two of ``k`` arms: bending plus width.
 
     With the mask's (H, W) distance transform ``dt``, a joining curve that runs over
     background costs ``OFF_MASK_WEIGHT`` times the share of it off the mask: a cable lies
     on the mask. Even a pixel or two off counts: a path a little outside a long merged
-    region is still more often wrong than right.
+    region is still more often wrong than right. ``routes``: the bending of the region's
+    skeleton between two arms, taken where it is less than the cubic's cost. ``loop_turn``:
+    the curvature cap (rad) of ``turn_cost`` for the arms of an edge that returns to the
+    region (a loop), ``MAX_CURVE_TURN`` for the others.
     """
     k = len(arms)
     gs = [geoms[a[:2]] for a in arms]
     # An edge two cables share is about twice as wide as either.
     hws = [gm.halfwidth / (2.0 if a[0] in double else 1.0) for a, gm in zip(arms, gs, strict=True)]
+    loops = _loop_arms(arms)
     cost = np.full((k, k), np.inf)
     for i, j in itertools.combinations(range(k), 2):
-        gi, gj = gs[i], gs[j]
-        c = turn_cost(gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir, -gi.curvature,
-                      gj.curvature, cubic=cubic)
-        if dt is not None:
-            c += OFF_MASK_WEIGHT * off_mask(dt, gi.anchor, -gi.out_dir, gj.anchor, gj.out_dir)
+        a, b = arms[i][:2], arms[j][:2]
+        c = joint_cost(gs[i], gs[j], cubic, dt, loop_turn if a in loops else MAX_CURVE_TURN,
+                       loop_turn if b in loops else MAX_CURVE_TURN)
+        if routes is not None:
+            c = min(c, routes.get((a, b), np.inf))
         cost[i, j] = cost[j, i] = c + width_cost(hws[i], hws[j])
     return cost
 
 
+def _loop_arms(arms: list[Lane]) -> set[Arm]:
+    """Return the arms whose edge has both ends among ``arms`` (a loop through the region)."""
+    sides: dict[int, set[int]] = {}
+    for eid, side, _ in arms:
+        sides.setdefault(eid, set()).add(side)
+    return {a[:2] for a in arms if len(sides[a[0]]) == 2}
+
+
+def joint_cost(ga: ArmGeom, gb: ArmGeom, cubic: bool, dt: npt.NDArray[np.float32] | None,
+               cap_a: float = MAX_CURVE_TURN, cap_b: float = MAX_CURVE_TURN) -> float:
+    """Return the cost (rad^2) of the cubic joining arm ``ga`` to arm ``gb``: its bending
+    (``turn_cost``, curvature caps ``cap_a`` and ``cap_b``) and, with the mask's distance
+    transform ``dt``, ``OFF_MASK_WEIGHT`` times its share off the mask."""
+    c = turn_cost(ga.anchor, -ga.out_dir, gb.anchor, gb.out_dir, -ga.curvature,
+                  gb.curvature, cubic=cubic, caps=(cap_a, cap_b))
+    if dt is not None:
+        c += OFF_MASK_WEIGHT * off_mask(dt, ga.anchor, -ga.out_dir, gb.anchor, gb.out_dir)
+    return c
+
+
 def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
-          cubic: bool = True, dt: npt.NDArray[np.float32] | None = None) -> tuple[
-        list[tuple[Lane, Lane]], float]:
+          cubic: bool = True, dt: npt.NDArray[np.float32] | None = None,
+          routes: dict[tuple[Arm, Arm], float] | None = None,
+          loop_turn: float = MAX_CURVE_TURN) -> tuple[list[tuple[Lane, Lane]], float]:
     """Pair arms by least total bending plus width cost; return the pairs and a confidence.
 
-    ``dt``: the mask's distance transform, for the off-mask cost of ``pair_costs``.
+    ``dt``, ``routes``, ``loop_turn``: as in ``pair_costs``.
     """
     k = len(arms)
     forbid = set()
     if k > 2:
         forbid = {frozenset((i, j)) for i, j in itertools.combinations(range(k), 2)
                   if arms[i][0] == arms[j][0]}
-    cost = pair_costs(arms, geoms, double, cubic, dt)
+    cost = pair_costs(arms, geoms, double, cubic, dt, routes, loop_turn)
     if k > MAX_EXACT_ARMS:
         return _greedy(arms, cost, forbid), 0.5
     options = matchings(k, forbid)
@@ -302,6 +347,55 @@ def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
     margin = totals[1][0] - totals[0][0] if len(totals) > 1 else np.pi
     conf = 0.5 + 0.5 * float(np.clip(margin, 0.0, 1.0))
     return [(arms[i], arms[j]) for i, j in best], conf
+
+
+def _routes(g: SkeletonGraph, arms: list[Arm], geoms: dict[Arm, ArmGeom], members: set[int],
+            internal: set[int]) -> dict[tuple[Arm, Arm], FloatArray]:
+    """Return the (K, 2) rc skeleton between every two arms' anchors through their region.
+
+    From one anchor back along its edge to the region's junction, the shortest way along the
+    edges inside the region, and out along the other arm's edge to its anchor. A route whose
+    median half width passes ``ROUTE_WIDTH_RATIO`` times the arms' runs along a band of two
+    cables, and is left out.
+    """
+    adj: dict[int, list[tuple[int, int, float]]] = {n: [] for n in members}
+    for eid in internal:
+        e = g.edges[eid]
+        if e.u != e.v and e.u in members and e.v in members:
+            adj[e.u].append((eid, e.v, e.length))
+            adj[e.v].append((eid, e.u, e.length))
+    out: dict[tuple[Arm, Arm], FloatArray] = {}
+    for a in arms:
+        start = g.edges[a[0]].end_node(a[1])
+        dist, back = {start: 0.0}, {}
+        heap = [(0.0, start)]
+        while heap:
+            d, n = heapq.heappop(heap)
+            if d > dist[n]:
+                continue
+            for eid, m, length in adj[n]:
+                if d + length < dist.get(m, np.inf):
+                    dist[m] = d + length
+                    back[m] = (eid, n)
+                    heapq.heappush(heap, (dist[m], m))
+        pa = oriented(g.edges[a[0]], a[1])
+        head = pa[: int(np.searchsorted(arclen(pa), geoms[a].trim_px)) + 1][::-1]
+        for b in arms:
+            if b[0] == a[0] or (b, a) in out or g.edges[b[0]].end_node(b[1]) not in dist:
+                continue
+            mid, n = [], g.edges[b[0]].end_node(b[1])
+            while n != start:
+                eid, prev = back[n]
+                e = g.edges[eid]
+                mid.append(e.rc if e.u == prev else e.rc[::-1])
+                n = prev
+            pb = oriented(g.edges[b[0]], b[1])
+            tail = pb[: int(np.searchsorted(arclen(pb), geoms[b].trim_px)) + 1]
+            route = np.concatenate([q for q in (head, *mid[::-1], tail) if len(q)])
+            hw = 0.5 * (geoms[a].halfwidth + geoms[b].halfwidth)
+            if float(np.median(g.halfwidth_along(route))) <= ROUTE_WIDTH_RATIO * hw:
+                out[(a, b)], out[(b, a)] = route, route[::-1]
+    return out
 
 
 def _greedy(arms: list[Lane], cost: FloatArray, forbid: set[frozenset[int]]) -> list[
@@ -422,12 +516,16 @@ def _resolve_lenses(g: SkeletonGraph, regions: list[list[int]], rad: dict[int, f
 
 def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_factor: float,
             default_hw: float, cubic: bool = True, mask_pairing: bool = False,
-            chains: bool = False) -> Resolution:
+            chains: bool = False, loop_turn: float = MAX_CURVE_TURN,
+            routes: bool = False) -> Resolution:
     """Find the crossing regions of ``g``, cut them out and pair their arms.
 
     ``cubic``: pairings cost the joining cubic's bending (:func:`turn_cost`);
     ``mask_pairing``: and the share of that cubic off the mask (``pair_costs``);
-    ``chains``: two cables may share a chain of edges through crossings (``_chains``).
+    ``chains``: two cables may share a chain of edges through crossings (``_chains``);
+    ``loop_turn``: the curvature cap of a loop's arms (``pair_costs``);
+    ``routes``: a pairing may follow the region's skeleton (``_routes``), kept in
+    ``Resolution.routes`` where it does.
 
     The edges inside regions (and end branches wholly inside one) are removed from ``g``.
     """
@@ -463,13 +561,28 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
         if len(kept) < 2:
             res.sided -= {a[0] for a in arms} if len(arms) != 3 else set()
             continue
-        pairs, conf = _pair(kept, res.geoms, double, cubic, g.dt if mask_pairing else None)
+        dt = g.dt if mask_pairing else None
+        # Above MAX_EXACT_ARMS a region is paired greedily, and its routes cost the most.
+        ways = _routes(g, sorted({a[:2] for a in kept}), res.geoms, members,
+                       internal) if routes and len(kept) <= MAX_EXACT_ARMS else {}
+        bends = {ab: path_bending(r, 0.5 * (res.geoms[ab[0]].halfwidth
+                                            + res.geoms[ab[1]].halfwidth))
+                 for ab, r in ways.items()}
+        pairs, conf = _pair(kept, res.geoms, double, cubic, dt, bends, loop_turn)
         assigned = assign_lanes(pairs, res.geoms, double, chains)
         if len(arms) != 3:  # beyond a Y, a cable may cross over before it takes its lane
             res.sided -= {a[0] for a in arms} - (through(assigned, double) if chains else set())
+        loops = _loop_arms(kept)
         for a, b in assigned:
             res.link[a], res.link[b] = b, a
             res.conf[a] = res.conf[b] = conf
+            ab = (a[:2], b[:2])
+            if ab in ways and bends[ab] < joint_cost(
+                    res.geoms[ab[0]], res.geoms[ab[1]], cubic, dt,
+                    loop_turn if ab[0] in loops else MAX_CURVE_TURN,
+                    loop_turn if ab[1] in loops else MAX_CURVE_TURN):
+                # the cable follows the skeleton, as costed in the pairing, not the cubic
+                res.routes[(a, b)], res.routes[(b, a)] = ways[ab], ways[ab[::-1]]
     for eid in res.dropped:
         g.edges.pop(eid, None)
         res.lanes.pop(eid, None)

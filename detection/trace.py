@@ -20,12 +20,13 @@ import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
 
 from data.types import Centreline
+from detection.bending import MAX_CURVE_TURN
 from detection.bending import angle as _angle
 from detection.bending import arclen as _arclen
 from detection.bending import fit_direction as _fit_direction
 from detection.bending import hermite as _hermite
 from detection.bending import rotate as _rotate
-from detection.crossings import resolve
+from detection.crossings import LOOP_CURVE_TURN, resolve
 from detection.lanes import ArmGeom, Lane
 from detection.rings import open_rings
 from detection.skeleton import (
@@ -81,6 +82,13 @@ class TraceParams:
             edges through crossings with other cables, from where they come together to
             where they part (``lanes.CHAIN_WIDTH_RATIO``); off: only an edge between
             two crossings, 1.3x wider than the arms around it.
+        loop_turn: the curvature cap (rad) of the pairing cost for the arms of a loop
+            through its own crossing (``crossings.LOOP_CURVE_TURN``): a loop keeps
+            bending; ``bending.MAX_CURVE_TURN`` (0.4) as for the other arms.
+        skeleton_routes: two arms may be joined along the crossing region's skeleton
+            where that bends less than the cubic between them (``crossings._routes``):
+            round a loop's eye that the cubic cuts across, or through crossings merged
+            into one region; the path then follows it.
     """
 
     max_gap_px: float = 40.0
@@ -101,6 +109,8 @@ class TraceParams:
     border_stubs: bool = True
     mask_pairing: bool = True
     shared_chains: bool = True
+    loop_turn: float = LOOP_CURVE_TURN
+    skeleton_routes: bool = True
 
 
 #: The tracing of colour-threshold masks of photos (the board pipeline, ``trace_image``):
@@ -110,10 +120,13 @@ class TraceParams:
 #: its own crossing (tests/detection/test_pipeline.py), so photos keep what they had. The
 #: eyes of small loops stay open (``eye_factor``): filled, the loop was a blob and was lost.
 #: The off-mask pairing cost (``mask_pairing``) left the board benchmark's sequences as
-#: they were (83.0 %, cable coverage +0.04 %): photos go without it.
+#: they were (83.0 %, cable coverage +0.04 %): photos go without it. The loops' curvature cap
+#: (``loop_turn``) and the skeleton routes each lost a scene of 100 there (seed 7, 80 -> 79 %):
+#: photos keep the cap of 0.4 and the cubic connectors.
 PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
                           cubic_pairing=False, eye_factor=2.0, mask_pairing=False,
-                          shared_chains=False)
+                          shared_chains=False, loop_turn=MAX_CURVE_TURN,
+                          skeleton_routes=False)
 
 
 @dataclass
@@ -193,7 +206,8 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
     default_hw = float(np.median(hws)) if hws else 1.0
     res = resolve(g, trim_factor=p.trim_factor, fit_factor=p.fit_factor,
                   merge_factor=p.merge_factor, default_hw=default_hw, cubic=p.cubic_pairing,
-                  mask_pairing=p.mask_pairing, chains=p.shared_chains)
+                  mask_pairing=p.mask_pairing, chains=p.shared_chains, loop_turn=p.loop_turn,
+                  routes=p.skeleton_routes)
     open_rings(res, cubic=p.cubic_pairing)
     geoms, link, conf_at = res.geoms, res.link, res.conf
 
@@ -245,7 +259,11 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
                 break
             ga, gb = geoms[out_lane[:2]], geoms[nxt[:2]]
             here = kept(nxt)  # a lane's points are moved off the edge: join the moved ends
-            parts.append(_hermite(parts[-1][-1], -ga.out_dir, here[0], gb.out_dir))
+            route = res.routes.get((out_lane, nxt))
+            if route is not None:  # the cable follows the region's skeleton
+                parts.append(route[1:-1])
+            else:
+                parts.append(_hermite(parts[-1][-1], -ga.out_dir, here[0], gb.out_dir))
             factors.append(conf_at[out_lane])
             lane = nxt
         rc = np.concatenate([q for q in parts if len(q)]) if parts else np.zeros((0, 2))

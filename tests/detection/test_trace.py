@@ -10,7 +10,7 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
-from detection.bending import turn_cost
+from detection.bending import path_bending, turn_cost
 from detection.skeleton import build_graph, clean_mask, skeletonise
 from detection.trace import PHOTO_MASKS, trace_mask
 
@@ -703,3 +703,66 @@ def test_a_blob_tip_just_past_the_own_crossing_is_reached(width: int, exit_deg: 
     tip_d = min(float(np.hypot(*(e - c[-1]))) for e in (paths[0].points_px[0],
                                                          paths[0].points_px[-1]))
     assert tip_d < width
+
+
+def trochoid(width: float, span_r: float) -> FloatArray:
+    """A cable along y = 150 with a trochoid loop of radius 2.5 widths, as the bench draws.
+
+    The loop runs ``span_r`` radii of the cable, below it, from x of about 150; 1 px apart.
+    """
+    r = 2.5 * width
+    span = int(span_r * r)
+    s = np.arange(340.0)
+    th = 2 * np.pi * np.clip((s - 150 + span // 2) / span, 0, 1)
+    p = np.stack([30 + s + 1.3 * r * np.sin(th), 150 + r * (1 - np.cos(th))], axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    t = np.arange(0.0, arc[-1], 1.0)
+    return np.stack([np.interp(t, arc, p[:, 0]), np.interp(t, arc, p[:, 1])], axis=1)
+
+
+def line_past(c: FloatArray, angle_deg: float, off: float) -> FloatArray:
+    """A straight cable across a 400x300 image at ``angle_deg``, ``off`` px beside the
+    self-crossing of ``c`` (to its left looking along it)."""
+    half = len(c) // 2
+    d, j = cKDTree(c[half:]).query(c[: half - 20])
+    i = int(np.argmin(d))
+    at = 0.5 * (c[i] + c[half + j[i]])
+    th = np.deg2rad(angle_deg)
+    heading = np.array([np.cos(th), np.sin(th)])
+    p = at + off * np.array([-heading[1], heading[0]]) + np.arange(-300.0, 300.0)[:, None] * heading
+    keep = (p[:, 0] >= 0) & (p[:, 0] <= 399) & (p[:, 1] >= 0) & (p[:, 1] <= 299)
+    out: FloatArray = p[keep]
+    return out
+
+
+@pytest.mark.parametrize("width", [8, 10, 12])
+def test_a_loop_beside_a_crossing_keeps_bending_round_its_eye(width: int) -> None:
+    # A cable crosses the loop two widths from its own crossing, and the two make one
+    # region: taking the loop's arm on round its curve costs more than an arc of the usual
+    # curvature cap, and the loop's cable turned off along the other one (both swapped).
+    c = trochoid(width, 1.5)
+    other = line_past(c, 120.0, 2.0 * width)
+    paths = trace_mask(render([c, other], width, (300, 400)))
+    assert_one_each(paths, [c, other], max(3.0, width / 2))
+
+
+@pytest.mark.parametrize("width", [8, 12, 16])
+def test_a_loop_along_another_cable_follows_the_skeleton_round_its_eye(width: int) -> None:
+    # A cable crosses the loop's side three widths from its own crossing: one region, whose
+    # cubic from the loop's arm on out of it cuts across the eye (off the mask) where the
+    # skeleton goes round, and the two cables were swapped.
+    c = trochoid(width, 3.0)
+    other = line_past(c, 60.0, 2.9 * width)
+    paths = trace_mask(render([c, other], width, (300, 400)))
+    assert_one_each(paths, [c, other], max(3.0, width / 2))
+
+
+def test_path_bending_of_an_arc_matches_the_cubic() -> None:
+    # A route along the skeleton is costed as the cubic between its ends is: a quarter
+    # circle of either radius costs (pi / 4)^2, like the cubic of two 45 degree turns (a
+    # little less: the smoothing straightens the last half width at each end).
+    for radius in (60.0, 150.0):
+        th = np.linspace(0.0, np.pi / 2, 400)
+        arc = radius * np.stack([np.cos(th), np.sin(th)], axis=1)
+        cubic = turn_cost(arc[0], np.array([0.0, 1.0]), arc[-1], np.array([-1.0, 0.0]))
+        assert path_bending(arc, 3.0) == pytest.approx(cubic, rel=0.15)
