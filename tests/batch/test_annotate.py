@@ -407,7 +407,7 @@ def test_a_failed_frame_keeps_the_layout_of_a_small_board_in_a_large_frame(
     ann = got.ann
     assert ann.failure is not None
     assert ann.board_corners_px is not None
-    truth = np.asarray(scene_truth(scene)["board_corners_px"]) + [left, top]
+    truth = np.asarray(scene_truth(scene)["board_corners_px"]) + np.array([left, top], float)
     assert np.abs(ann.board_corners_px - truth).max() < 1.5
     assert all(c.detected for c in ann.components)
 
