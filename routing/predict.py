@@ -20,8 +20,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
+import shapely
 
-from data.board import BoardSpec, Circle, Rect, shape_outline
+from data.board import BoardSpec, Circle, Rect, shape_geometry, shape_outline
 from data.sim import CableSim
 from data.sim_geometry import tunnel_geometry
 from data.sim_types import SimParams
@@ -116,23 +117,72 @@ Predictor = Callable[[FloatArray, "Move"], FloatArray]
 MODEL_SEGMENT_MM = 10.0
 MODEL_PARAMS = SimParams(friction_coeff=0.4, bend_stiffness=0.45, bend_damping=0.75,
                          lifted_friction=0.15)
+#: The model cable is laid at least this far (mm) beyond the cable radius from the solid
+#: components. An observed cable lies against them (at the cable radius); resampled, its
+#: chords cut into the simulator's inflated outline, and a fresh cable is re-routed out of
+#: it, borrowing length from the ends or unwrapping it from a peg: in 17 of 369 states of
+#: the 60 curated runs the model started from another sequence, once with a cable end
+#: pulled back out of a tunnel (every move predicted at cost 21-25 where the world left 1-3,
+#: seed 1 exp 194); with the clearance in none.
+MODEL_CLEARANCE_MM = 1.0
+#: Passes of :func:`clear_of`.
+_CLEAR_PASSES = 4
+
+
 class PhysicsPredictor:
     """Predict a move's result with a cable simulation laid along the observed path.
 
     By default the model cable's parameters (``MODEL_PARAMS``) are off the world's; the board
-    is the graph's. Pure with respect to the caller: each call builds its own simulation.
+    is the graph's. The observed path is first moved clear of the solid components
+    (:func:`clear_of`). Pure with respect to the caller: each call builds its own simulation.
     """
 
     def __init__(self, board: BoardSpec, segment_mm: float = MODEL_SEGMENT_MM,
                  params: SimParams = MODEL_PARAMS) -> None:
         self.board, self.segment_mm, self.params = board, segment_mm, params
+        self.solids = shapely.STRtree([shape_geometry(c.shape) for c in board.components
+                                       if c.tunnel is None])
+        self.clearance_mm = params.cable_radius_mm + MODEL_CLEARANCE_MM
+        # the candidates of one step share the observed path: clear it once
+        self._laid: tuple[bytes, FloatArray] = (b"", np.empty((0, 2)))
 
     def __call__(self, path: FloatArray, move: Move) -> FloatArray:
         """Return the predicted centreline: (M, 2) float64 board mm."""
-        sim = CableSim(self.board, path, segment_mm=self.segment_mm, params=self.params)
+        key = np.asarray(path, dtype=np.float64).tobytes()
+        if key != self._laid[0]:
+            self._laid = (key, clear_of(path, self.solids, self.clearance_mm))
+        laid = self._laid[1]
+        sim = CableSim(self.board, laid, segment_mm=self.segment_mm, params=self.params)
         sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm),
                        via_mm=list(move.via_mm))
         return sim.path_mm()
+
+
+def clear_of(path: FloatArray, solids: shapely.STRtree, clearance_mm: float) -> FloatArray:
+    """Return ``path`` with its segments moved out to ``clearance_mm`` from the solids.
+
+    A segment nearer than that to a solid (and not touching it) has both its vertices moved
+    away from the solid's nearest point by the shortfall; a few passes (a vertex is shared
+    by two segments). A cable wrapped round a peg stays wrapped, a little wider.
+
+    Args:
+        path: (N, 2) float64 board mm.
+        solids: a tree of the solid components' polygons.
+    """
+    out = np.array(path, dtype=np.float64)
+    for _ in range(_CLEAR_PASSES):
+        segs = shapely.linestrings(np.stack([out[:-1], out[1:]], axis=1))
+        si, gi = solids.query(segs, predicate="dwithin", distance=clearance_mm)
+        d = shapely.distance(solids.geometries[gi], segs[si])
+        near = (d > 0.0) & (d < clearance_mm)
+        if not near.any():
+            break
+        si, gi, d = si[near], gi[near], d[near]
+        lines = shapely.get_coordinates(shapely.shortest_line(solids.geometries[gi], segs[si]))
+        push = (lines[1::2] - lines[0::2]) * ((clearance_mm - d) / d)[:, None]
+        np.add.at(out, si, push)
+        np.add.at(out, si + 1, push)
+    return out
 
 
 def oracle_predictor(board: BoardSpec) -> PhysicsPredictor:
