@@ -98,21 +98,37 @@ def parse_planners(text: str) -> list[PlannerKind]:
     return out
 
 
+#: What the paper reports for its 200 experiments (PAPER.md), beside the planners' figures.
+PAPER_REPORTED = {"mean_actions": 4.34, "max_actions": 9, "routing_step_ms_below": 1.0}
+
+
+def _actions(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Return the success rate and action counts of some experiments' rows."""
+    acts = np.array([r["actions"] for r in rows], dtype=np.float64)
+    ok = sum(1 for r in rows if r["success"])
+    return {"experiments": len(rows), "successes": ok,
+            "success_rate": ok / len(rows) if rows else None,
+            "mean_actions": float(acts.mean()) if len(acts) else None,
+            "median_actions": float(np.median(acts)) if len(acts) else None,
+            "max_actions": int(acts.max()) if len(acts) else None,
+            "runs_over_paper_max": int((acts > PAPER_REPORTED["max_actions"]).sum())}
+
+
 def summarize(results: list[Result], planners: list[PlannerKind]) -> dict[str, Any]:
-    """Return the summary: per planner the success rate, actions and routing-step times."""
-    out: dict[str, Any] = {"planners": {}}
+    """Return the summary: per planner the success rate, actions (also per goal kind) and
+    routing-step times, and the paper's reported figures."""
+    out: dict[str, Any] = {"paper_reported": PAPER_REPORTED, "planners": {}}
     for pk in planners:
         rows = [r.row for r in results if r.row["planner"] == pk.value]
-        acts = np.array([r["actions"] for r in rows], dtype=np.float64)
         ok = [r for r in rows if r["success"]]
         ms, cpu = (np.array([float(v) for r in rows for v in (r.get(key) or "").split()])
                    for key in ("routing_ms_steps", "routing_cpu_ms_steps"))
+        kinds = sorted({r["goal_kind"] for r in rows})
         out["planners"][pk.value] = {
-            "experiments": len(rows), "successes": len(ok),
-            "success_rate": len(ok) / len(rows) if rows else None,
+            **_actions(rows),
             "errors": sum(1 for r in rows if r.get("error")),
-            "mean_actions": float(acts.mean()) if len(acts) else None,
-            "max_actions": int(acts.max()) if len(acts) else None,
+            "by_goal_kind": {k: _actions([r for r in rows if r["goal_kind"] == k])
+                             for k in kinds},
             "mean_actions_successful": float(np.mean([r["actions"] for r in ok])) if ok else None,
             "routing_steps": len(ms),
             "routing_ms_p50": float(np.percentile(ms, 50)) if len(ms) else None,
@@ -179,8 +195,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _print_summary(summary: dict[str, Any], planners: list[PlannerKind]) -> None:
-    keys = ("experiments", "success_rate", "mean_actions", "max_actions", "routing_ms_p50",
-            "routing_ms_p99", "routing_cpu_ms_p99", "errors")
+    keys = ("experiments", "success_rate", "mean_actions", "max_actions", "runs_over_paper_max",
+            "routing_ms_p50", "routing_ms_p99", "routing_cpu_ms_p99", "errors")
     print(f"{'':<20}" + "".join(f"{pk.value:>12}" for pk in planners))
     for k in keys:
         vals = [summary["planners"][pk.value][k] for pk in planners]

@@ -59,6 +59,14 @@ def test_five_experiments_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert paper["experiments"] == 5
     assert paper["success_rate"] == sum(r["success"] for r in rows[:5]) / 5
     assert paper["routing_ms_p99"] >= paper["routing_ms_p50"] > 0
+    # per goal kind, against the paper's maximum: from the same rows
+    kinds = paper["by_goal_kind"]
+    assert sorted(kinds) == ["curated", "random"]
+    assert sum(v["experiments"] for v in kinds.values()) == 5
+    assert kinds["curated"]["max_actions"] == next(r["actions"] for r in rows[:5]
+                                                   if r["goal_kind"] == "curated")
+    assert paper["runs_over_paper_max"] == sum(r["actions"] > 9 for r in rows[:5])
+    assert summary["paper_reported"]["max_actions"] == 9
     # the step's CPU time: never more than its wall time, step by step
     assert paper["routing_cpu_ms_p99"] >= paper["routing_cpu_ms_p50"] > 0
     walls = steps.column("routing_ms").to_numpy()
