@@ -89,6 +89,9 @@ class TraceParams:
             where that bends less than the cubic between them (``crossings._routes``):
             round a loop's eye that the cubic cuts across, or through crossings merged
             into one region; the path then follows it.
+        gap_over_mask: a bridge's gap counts only the background along its chord, not the
+            mask it crosses (``_on_mask``): an occluder that hides a crossing cuts one
+            cable, and its far half comes out of the gap inside the other cable's band.
     """
 
     max_gap_px: float = 40.0
@@ -111,6 +114,7 @@ class TraceParams:
     shared_chains: bool = True
     loop_turn: float = LOOP_CURVE_TURN
     skeleton_routes: bool = True
+    gap_over_mask: bool = True
 
 
 #: The tracing of colour-threshold masks of photos (the board pipeline, ``trace_image``):
@@ -122,11 +126,12 @@ class TraceParams:
 #: The off-mask pairing cost (``mask_pairing``) left the board benchmark's sequences as
 #: they were (83.0 %, cable coverage +0.04 %): photos go without it. The loops' curvature cap
 #: (``loop_turn``) and the skeleton routes each lost a scene of 100 there (seed 7, 80 -> 79 %):
-#: photos keep the cap of 0.4 and the cubic connectors.
+#: photos keep the cap of 0.4 and the cubic connectors. Gaps counted over the background
+#: only (``gap_over_mask``) were measured on masks alone: photos keep the whole chord.
 PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
                           cubic_pairing=False, eye_factor=2.0, mask_pairing=False,
                           shared_chains=False, loop_turn=MAX_CURVE_TURN,
-                          skeleton_routes=False)
+                          skeleton_routes=False, gap_over_mask=False)
 
 
 @dataclass
@@ -388,7 +393,8 @@ def _gap_cost(pa: FloatArray, da: FloatArray, pb: FloatArray, db: FloatArray, sl
 
     ``slack`` (px, the two half widths) is forgiven in the gap and in the sideways offsets:
     an occluder's edge cuts a cable obliquely, which moves the skeleton end across the cable.
-    ``trimmed`` (px) was cut from the two ends and does not count in the gap either.
+    ``trimmed`` (px) was cut from the two ends, or lies on the mask, and does not count in
+    the gap either.
 
     A straight bridge turns at most ``max_turn`` at either end. A curved one (the cable bends
     under the occluder) may turn up to twice that in all when it is a smooth arc: both ends
@@ -445,7 +451,10 @@ def _bridge(pieces: list[_Piece], g: SkeletonGraph, p: TraceParams) -> list[_Pie
     for (ia, wa, pa, da, ha), (ib, wb, pb, db, hb) in itertools.combinations(ends, 2):
         if ia == ib:
             continue
-        cost = _gap_cost(pa, da, pb, db, ha + hb, p.max_gap_px, max_turn, trim[ia] + trim[ib])
+        hidden = trim[ia] + trim[ib]
+        if p.gap_over_mask and _angle(da, -db) <= 2.0 * max_turn:  # else no bridge anyway
+            hidden = max(hidden, _on_mask(g.dt, pa, pb))
+        cost = _gap_cost(pa, da, pb, db, ha + hb, p.max_gap_px, max_turn, hidden)
         if cost is not None:
             cands.append((cost, float(np.hypot(*(pb - pa))), ia, wa, ib, wb))
     cands.sort(key=lambda c: c[0])
@@ -508,6 +517,19 @@ def _bridge(pieces: list[_Piece], g: SkeletonGraph, p: TraceParams) -> list[_Pie
             cur, start_end = nb, nbw
         out.append(_Piece(rc=np.concatenate([q for q in parts if len(q)]), factors=factors))
     return out
+
+
+def _on_mask(dt: npt.NDArray[np.float32], a: FloatArray, b: FloatArray) -> float:
+    """Return the length (px) of the straight segment from rc ``a`` to rc ``b`` on the mask.
+
+    ``dt`` is the mask's (H, W) distance transform, 0 on the background.
+    """
+    length = float(np.hypot(*(b - a)))
+    t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length)) + 1))[:, None]
+    rc = np.rint(a + t * (b - a)).astype(np.int64)
+    r = np.clip(rc[:, 0], 0, dt.shape[0] - 1)
+    c = np.clip(rc[:, 1], 0, dt.shape[1] - 1)
+    return float(np.mean(dt[r, c] > 0)) * length
 
 
 # --- ends ------------------------------------------------------------------------------------

@@ -183,6 +183,25 @@ def test_separate_cables_are_not_bridged() -> None:
     assert_one_each(paths, [a, b, c, d], 3.0)
 
 
+@pytest.mark.parametrize(("angle_deg", "side", "width"),
+                         [(20, -1.0, 12), (30, 1.0, 12), (40, -1.0, 12), (40, 1.0, 16),
+                          (50, -1.0, 16)])
+def test_cable_hidden_beside_a_crossing_is_bridged_through_the_other(
+        angle_deg: float, side: float, width: int) -> None:
+    # A disc hides cable b 30 px from where it crosses a: one half ends at the disc, the
+    # other comes out of the gap inside a's band, so the gap's chord runs mostly on the mask.
+    th = np.radians(angle_deg)
+    u = np.array([np.cos(th), np.sin(th)])
+    a = line(60, 240, 580, 240)
+    b = line(*(np.array([320, 240]) - 300 * u), *(np.array([320, 240]) + 300 * u))
+    m = render([a, b], width)
+    disc = np.round(np.array([320, 240]) + side * 30 * u).astype(int)
+    cv2.circle(m, (int(disc[0]), int(disc[1])), int(1.1 * width), 0, -1)
+    paths = trace_mask(m)
+    for c in (a, b):
+        assert any(covers(p, c, width / 2) for p in paths)
+
+
 @pytest.mark.parametrize("width", [6, 12, 20])
 def test_short_stub_is_pruned(width: int) -> None:
     c = sine()
