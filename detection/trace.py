@@ -92,6 +92,11 @@ class TraceParams:
         gap_over_mask: a bridge's gap counts only the background along its chord, not the
             mask it crosses (``_on_mask``): an occluder that hides a crossing cuts one
             cable, and its far half comes out of the gap inside the other cable's band.
+        v_split: an open path is cut where it turns by over ``V_TURN_DEG`` within
+            ``V_WINDOW`` widths either side while its legs go on apart (``_split_vs``),
+            and its halves are bridged as gaps: an occluder over an acute crossing
+            leaves its wedges joining the arms in V pairs round the hole, with no end
+            at the gap; a tight loop's legs come back together and it stays whole.
     """
 
     max_gap_px: float = 40.0
@@ -115,6 +120,7 @@ class TraceParams:
     loop_turn: float = LOOP_CURVE_TURN
     skeleton_routes: bool = True
     gap_over_mask: bool = True
+    v_split: bool = True
 
 
 #: The tracing of colour-threshold masks of photos (the board pipeline, ``trace_image``):
@@ -127,11 +133,12 @@ class TraceParams:
 #: they were (83.0 %, cable coverage +0.04 %): photos go without it. The loops' curvature cap
 #: (``loop_turn``) and the skeleton routes each lost a scene of 100 there (seed 7, 80 -> 79 %):
 #: photos keep the cap of 0.4 and the cubic connectors. Gaps counted over the background
-#: only (``gap_over_mask``) were measured on masks alone: photos keep the whole chord.
+#: only (``gap_over_mask``) and the V split (``v_split``) were measured on masks alone:
+#: photos keep the whole chord and their Vs.
 PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
                           cubic_pairing=False, eye_factor=2.0, mask_pairing=False,
                           shared_chains=False, loop_turn=MAX_CURVE_TURN,
-                          skeleton_routes=False, gap_over_mask=False)
+                          skeleton_routes=False, gap_over_mask=False, v_split=False)
 
 
 @dataclass
@@ -186,6 +193,8 @@ def trace_mask(
     g = build_graph(skel, dt, frame)
     simplify(g, spur_factor=p.spur_factor, merge_factor=p.merge_factor, merge=False)
     pieces = _assemble(g, p)
+    if p.v_split:
+        pieces = _split_vs(pieces, g)
     pieces = _bridge(pieces, g, p)
     out = []
     for pc in pieces:
@@ -530,6 +539,69 @@ def _on_mask(dt: npt.NDArray[np.float32], a: FloatArray, b: FloatArray) -> float
     r = np.clip(rc[:, 0], 0, dt.shape[0] - 1)
     c = np.clip(rc[:, 1], 0, dt.shape[1] - 1)
     return float(np.mean(dt[r, c] > 0)) * length
+
+
+#: A V round a hole (``_split_vs``): the path turns by over this many degrees ...
+V_TURN_DEG = 90.0
+#: ... between points this many cable widths before and after the vertex ...
+V_WINDOW = 1.5
+#: ... and its legs move apart over this many windows either side (``_legs_part``).
+V_LEGS = 4
+
+
+def _split_vs(pieces: list[_Piece], g: SkeletonGraph) -> list[_Piece]:
+    """Cut open paths at their Vs round a hole: two cables joined round a hidden crossing."""
+    out: list[_Piece] = []
+    for pc in pieces:
+        if pc.closed or len(pc.rc) < 10:
+            out.append(pc)
+            continue
+        win = V_WINDOW * 2.0 * float(np.median(g.halfwidth_along(pc.rc)))
+        cuts = sorted(k for k in _kinks(pc.rc, win) if _legs_part(pc.rc, k, win))
+        if not cuts:
+            out.append(pc)
+            continue
+        bounds = [0, *cuts, len(pc.rc) - 1]
+        out += [_Piece(rc=pc.rc[a:b + 1], factors=list(pc.factors))
+                for a, b in itertools.pairwise(bounds) if b - a >= 2]
+    return out
+
+
+def _kinks(rc: FloatArray, win: float) -> list[int]:
+    """Return the indices of a (K, 2) rc path's turns over ``V_TURN_DEG`` within ``win`` px."""
+    s = _arclen(rc)
+    if float(s[-1]) < 4.0 * win:
+        return []
+    i0 = np.searchsorted(s, s - win).clip(0, len(s) - 1)
+    i1 = np.searchsorted(s, s + win).clip(0, len(s) - 1)
+    d0 = rc - rc[i0]
+    d1 = rc[i1] - rc
+    n0 = np.hypot(*d0.T) + 1e-9
+    n1 = np.hypot(*d1.T) + 1e-9
+    turn = np.degrees(np.arccos(np.clip(np.sum(d0 * d1, axis=1) / (n0 * n1), -1.0, 1.0)))
+    turn[(s < win) | (s > s[-1] - win)] = 0.0
+    out: list[int] = []
+    while True:
+        k = int(np.argmax(turn))
+        if turn[k] < V_TURN_DEG:
+            return out
+        out.append(k)
+        turn[np.abs(s - s[k]) < 2.0 * win] = 0.0
+
+
+def _legs_part(rc: FloatArray, k: int, win: float) -> bool:
+    """Say whether the legs of the turn at ``rc[k]`` move apart at every step of ``win`` px.
+
+    Steps up to ``V_LEGS`` windows, as far as both legs go: the legs of a tight loop come
+    back together at its own crossing, two cables joined round a hidden crossing go apart.
+    """
+    s = _arclen(rc)
+    steps = np.arange(1, V_LEGS + 1) * win
+    a = np.searchsorted(s, s[k] - steps)
+    b = np.searchsorted(s, s[k] + steps)
+    both = (s[k] - steps >= 0.0) & (s[k] + steps <= s[-1])
+    sep = np.hypot(*(rc[a[both]] - rc[b[both]]).T)
+    return len(sep) >= 2 and bool(np.all(np.diff(sep) > 0.0))  # legs of a window: no test
 
 
 # --- ends ------------------------------------------------------------------------------------

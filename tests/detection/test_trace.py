@@ -202,6 +202,32 @@ def test_cable_hidden_beside_a_crossing_is_bridged_through_the_other(
         assert any(covers(p, c, width / 2) for p in paths)
 
 
+@pytest.mark.parametrize(("angle_deg", "width", "radius_w"),
+                         [(30, 10, 0.7), (35, 20, 1.0), (40, 14, 1.0), (50, 10, 0.7)])
+def test_crossing_hidden_under_a_disc_is_bridged_straight(
+        angle_deg: float, width: int, radius_w: float) -> None:
+    # A disc over an acute crossing cuts its blob open on the obtuse sides: the acute
+    # wedges left join each cable's arm to the other's in a V round the disc, no end is
+    # left at the gap, and each V was traced as one path turning 130-150 degrees.
+    th = np.radians(angle_deg)
+    u = np.array([np.cos(th), np.sin(th)])
+    a = line(60, 240, 580, 240)
+    b = line(*(np.array([320, 240]) - 300 * u), *(np.array([320, 240]) + 300 * u))
+    m = render([a, b], width)
+    cv2.circle(m, (320, 240), int(radius_w * width), 0, -1)
+    assert_one_each(trace_mask(m), [a, b], width / 2)
+
+
+@pytest.mark.parametrize(("width", "exit_deg"), [(6, 60), (8, 90), (10, 30)])
+def test_tight_loop_is_not_cut_at_its_turn(width: int, exit_deg: float) -> None:
+    # A ring 1.2 widths in radius turns its path by over 90 degrees within 1.5 widths, as
+    # a V round a hidden crossing does; but its legs come back together at its own
+    # crossing, so it stays one path (cut there, it was lost).
+    c = ring_loop(1.2 * width, exit_deg, 150)
+    paths = trace_mask(render([c], width))
+    assert any(covers(p, c, max(3.0, width / 2)) for p in paths)
+
+
 @pytest.mark.parametrize("width", [6, 12, 20])
 def test_short_stub_is_pruned(width: int) -> None:
     c = sine()
