@@ -88,11 +88,15 @@ def off_mask(dt: npt.NDArray[np.float32], a0: FloatArray, h0: FloatArray, a1: Fl
     ``dt`` is the mask's (H, W) distance transform, 0 on the background.
     """
     pts = hermite(a0, h0, a1, h1)
-    if len(pts) == 0:
-        return 0.0
+    return 1.0 - on_mask_share(dt, pts) if len(pts) else 0.0
+
+
+def on_mask_share(dt: npt.NDArray[np.float32], pts: FloatArray) -> float:
+    """Return the share (0-1) of (K, 2) rc points (K > 0) on the mask, whose (H, W) distance
+    transform ``dt`` is 0 on the background; points outside the image take the nearest pixel."""
     r = np.clip(np.rint(pts[:, 0]).astype(np.int64), 0, dt.shape[0] - 1)
     c = np.clip(np.rint(pts[:, 1]).astype(np.int64), 0, dt.shape[1] - 1)
-    return float(np.mean(dt[r, c] <= 0))
+    return float(np.mean(dt[r, c] > 0))
 
 
 def turn_cost(a0: FloatArray, h0: FloatArray, a1: FloatArray, h1: FloatArray,

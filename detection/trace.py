@@ -20,7 +20,7 @@ import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
 
 from data.types import Centreline
-from detection.bending import MAX_CURVE_TURN
+from detection.bending import MAX_CURVE_TURN, on_mask_share
 from detection.bending import angle as _angle
 from detection.bending import arclen as _arclen
 from detection.bending import fit_direction as _fit_direction
@@ -535,10 +535,7 @@ def _on_mask(dt: npt.NDArray[np.float32], a: FloatArray, b: FloatArray) -> float
     """
     length = float(np.hypot(*(b - a)))
     t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length)) + 1))[:, None]
-    rc = np.rint(a + t * (b - a)).astype(np.int64)
-    r = np.clip(rc[:, 0], 0, dt.shape[0] - 1)
-    c = np.clip(rc[:, 1], 0, dt.shape[1] - 1)
-    return float(np.mean(dt[r, c] > 0)) * length
+    return on_mask_share(dt, a + t * (b - a)) * length
 
 
 #: A V round a hole (``_split_vs``): the path turns by over this many degrees ...
