@@ -2,9 +2,10 @@
 
 ``image`` checks frames, ``board`` finds the board's quadrilateral, ``layout`` detects its
 rectangular and elliptical components, ``cable`` segments the cable by colour (``contrast``
-a light one by its shading, ``pieces`` the shape filters), ``skeleton``, ``crossings`` (with
-the bending costs of ``bending`` and the shared lanes of ``lanes``) and ``trace`` order its
-skeleton into centrelines, ``pipeline`` runs them per frame (:class:`Detector`), and
+a light one by its shading, ``pieces`` the shape filters), ``thinning`` cleans and thins its
+mask, ``skeleton``, ``crossings`` (with the bending costs of ``bending`` and the shared lanes
+of ``lanes``), ``trace`` and ``gaps`` order the skeleton into centrelines, ``search`` and
+``assemble`` place them on the board, ``pipeline`` runs them per frame (:class:`Detector`), and
 ``photo`` traces the cables of any photo without a board (:func:`trace_image`).
 """
 

@@ -4,14 +4,15 @@ After mBEST (Choi et al., 2023): at a junction the branches are paired so that t
 bending is least, so each cable goes straight through the crossings, and a cable crossing
 itself stays one path. Two cables lying side by side on one stretch of skeleton each get a
 lane, moved onto their own centre. End points whose positions and directions line up are
-bridged, so a cable hidden under a tunnel or a component comes back whole; a cable leaving the
-image at a shallow angle is followed straight on to where its centre leaves; a cable that ends
-in a crossing is run on to its tip when that sticks out beyond the cable it crosses.
+bridged (``detection.gaps``), so a cable hidden under a tunnel or a component comes back
+whole; a cable leaving the image at a shallow angle is followed straight on to where its
+centre leaves; a cable that ends in a crossing is run on to its tip when that sticks out
+beyond the cable it crosses. The mask is cleaned and thinned in ``detection.thinning``, its
+skeleton graph built and simplified in ``detection.skeleton``.
 """
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import cv2
@@ -20,22 +21,18 @@ import numpy.typing as npt
 from scipy.ndimage import gaussian_filter1d
 
 from data.types import Centreline
-from detection.bending import MAX_CURVE_TURN, on_mask_share
+from detection.bending import MAX_CURVE_TURN
 from detection.bending import angle as _angle
 from detection.bending import arclen as _arclen
 from detection.bending import fit_direction as _fit_direction
 from detection.bending import hermite as _hermite
 from detection.bending import rotate as _rotate
 from detection.crossings import LOOP_CURVE_TURN, resolve
+from detection.gaps import Strand, bridge, split_vs
 from detection.lanes import ArmGeom, Lane
 from detection.rings import open_rings
-from detection.skeleton import (
-    SkeletonGraph,
-    build_graph,
-    clean_and_skeletonise,
-    edge_halfwidth,
-    simplify,
-)
+from detection.skeleton import SkeletonGraph, build_graph, edge_halfwidth, simplify
+from detection.thinning import clean_and_skeletonise
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -90,13 +87,14 @@ class TraceParams:
             round a loop's eye that the cubic cuts across, or through crossings merged
             into one region; the path then follows it.
         gap_over_mask: a bridge's gap counts only the background along its chord, not the
-            mask it crosses (``_on_mask``): an occluder that hides a crossing cuts one
+            mask it crosses (``gaps._on_mask``): an occluder that hides a crossing cuts one
             cable, and its far half comes out of the gap inside the other cable's band.
-        v_split: an open path is cut where it turns by over ``V_TURN_DEG`` within
-            ``V_WINDOW`` widths either side while its legs go on apart (``_split_vs``),
-            and its halves are bridged as gaps: an occluder over an acute crossing
-            leaves its wedges joining the arms in V pairs round the hole, with no end
-            at the gap; a tight loop's legs come back together and it stays whole.
+        v_split: an open path is cut where it turns by over ``gaps.V_TURN_DEG`` within
+            ``gaps.V_WINDOW`` widths either side while its legs go on apart
+            (``gaps.split_vs``), and its halves are bridged as gaps: an occluder over an
+            acute crossing leaves its wedges joining the arms in V pairs round the hole,
+            with no end at the gap; a tight loop's legs come back together and it stays
+            whole.
     """
 
     max_gap_px: float = 40.0
@@ -139,15 +137,6 @@ PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
                           cubic_pairing=False, eye_factor=2.0, mask_pairing=False,
                           shared_chains=False, loop_turn=MAX_CURVE_TURN,
                           skeleton_routes=False, gap_over_mask=False, v_split=False)
-
-
-@dataclass
-class _Piece:
-    """A path under construction: (K, 2) rc points and its confidence factors."""
-
-    rc: FloatArray
-    factors: list[float]
-    closed: bool = False
 
 
 def trace_mask(
@@ -194,8 +183,9 @@ def trace_mask(
     simplify(g, spur_factor=p.spur_factor, merge_factor=p.merge_factor, merge=False)
     pieces = _assemble(g, p)
     if p.v_split:
-        pieces = _split_vs(pieces, g)
-    pieces = _bridge(pieces, g, p)
+        pieces = split_vs(pieces, g)
+    pieces = bridge(pieces, g, max_gap_px=p.max_gap_px, max_gap_angle_deg=p.max_gap_angle_deg,
+                    fit_factor=p.fit_factor, gap_over_mask=p.gap_over_mask)
     out = []
     for pc in pieces:
         if not pc.closed:
@@ -214,7 +204,7 @@ def trace_mask(
 # --- path assembly ---------------------------------------------------------------------------
 
 
-def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
+def _assemble(g: SkeletonGraph, p: TraceParams) -> list[Strand]:
     """Resolve the crossing regions, then follow edges through their pairings into paths."""
     hws = [edge_halfwidth(g, e) for e in g.edges.values()]
     default_hw = float(np.median(hws)) if hws else 1.0
@@ -245,12 +235,12 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
         return pts[sel] if sel.any() else pts[[len(pts) // 2]]
 
     used: dict[int, int] = {}  # edge id -> how many cables have been walked along it
-    pieces: list[_Piece] = []
+    pieces: list[Strand] = []
 
     def full(eid: int) -> bool:
         return used.get(eid, 0) >= res.lanes.get(eid, 1)
 
-    def walk(start: Lane) -> _Piece:
+    def walk(start: Lane) -> Strand:
         parts: list[FloatArray] = []
         factors: list[float] = []
         lane = start
@@ -281,7 +271,7 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
             factors.append(conf_at[out_lane])
             lane = nxt
         rc = np.concatenate([q for q in parts if len(q)]) if parts else np.zeros((0, 2))
-        return _Piece(rc=rc, factors=factors, closed=closed)
+        return Strand(rc=rc, factors=factors, closed=closed)
 
     # Open paths start at free edge ends: END nodes and unpaired arms.
     for eid in sorted(g.edges):
@@ -369,238 +359,6 @@ def _lane_offset(g: SkeletonGraph, rc: FloatArray, copy: int, cable_hws: list[fl
     return out
 
 
-# --- gaps ------------------------------------------------------------------------------------
-
-
-def _end_geom(rc: FloatArray, at_start: bool, fit_px: float,
-              trim_px: float) -> tuple[FloatArray, FloatArray]:
-    """Return a path's end point and the unit direction out of the path there.
-
-    The last ``trim_px`` are skipped: a skeleton cut by an occluder curls towards a corner.
-    """
-    pts = rc if at_start else rc[::-1]
-    s = _arclen(pts)
-    i = min(int(np.searchsorted(s, trim_px)), len(pts) - 1)
-    seg = pts[(s >= s[i]) & (s <= s[i] + max(fit_px, 3.0))]
-    if len(seg) < 2:
-        seg = pts[:2]
-    return pts[i], -_fit_direction(seg)
-
-
-def _cut(rc: FloatArray, at_start: bool, trim_px: float) -> FloatArray:
-    """Drop the first (or last) ``trim_px`` of arc length of a path."""
-    s = _arclen(rc)
-    if at_start:
-        out: FloatArray = rc[s >= min(trim_px, float(s[-1]))]
-        return out
-    return rc[s <= max(float(s[-1]) - trim_px, 0.0)]
-
-
-def _gap_cost(pa: FloatArray, da: FloatArray, pb: FloatArray, db: FloatArray, slack: float,
-              max_gap: float, max_turn: float, trimmed: float = 0.0) -> float | None:
-    """Return the cost of bridging end a (at pa, pointing out along da) to end b, or None.
-
-    ``slack`` (px, the two half widths) is forgiven in the gap and in the sideways offsets:
-    an occluder's edge cuts a cable obliquely, which moves the skeleton end across the cable.
-    ``trimmed`` (px) was cut from the two ends, or lies on the mask, and does not count in
-    the gap either.
-
-    A straight bridge turns at most ``max_turn`` at either end. A curved one (the cable bends
-    under the occluder) may turn up to twice that in all when it is a smooth arc: both ends
-    turn the same way, by about half the total each, on a radius of at least one cable width
-    (``slack``); it costs its bending, plus the asymmetry of the two turns.
-    """
-    chord = pb - pa
-    dist = float(np.hypot(*chord))
-    gap = max(0.0, dist - slack - trimmed)
-    if gap > max_gap:
-        return None
-    turn = _angle(da, -db)
-    if turn > 2.0 * max_turn:
-        return None
-    offs, sides = [], []
-    for d, sign in ((da, 1.0), (db, -1.0)):
-        ahead = sign * float(np.dot(d, chord))
-        cross = sign * float(d[0] * chord[1] - d[1] * chord[0])
-        if ahead < -slack:
-            return None
-        off = float(np.arctan2(max(0.0, abs(cross) - slack), max(ahead, 1.0)))
-        offs.append(off)
-        sides.append(np.sign(cross) if abs(cross) > slack else 0.0)
-    if turn <= max_turn and max(offs) <= max_turn:
-        cost = turn**2 + offs[0] ** 2 + offs[1] ** 2
-    else:
-        # A curved gap: a circular arc of total turn ``turn`` meets its chord at turn / 2.
-        radius = dist / max(2.0 * np.sin(turn / 2.0), 1e-6)
-        same_way = sides[0] * sides[1] <= 0  # with ``sign`` above, an arc gives opposite signs
-        asym = abs(offs[0] - offs[1])
-        if not same_way or radius < slack or asym > 0.5 * max_turn or max(offs) > max_turn:
-            return None
-        cost = 0.5 * turn**2 + asym**2
-    return cost + 0.5 * (gap / max_gap) ** 2
-
-
-def _bridge(pieces: list[_Piece], g: SkeletonGraph, p: TraceParams) -> list[_Piece]:
-    """Join path ends that line up across gaps up to ``max_gap_px``, least bending first."""
-    open_idx = [i for i, pc in enumerate(pieces) if not pc.closed]
-    if len(open_idx) < 2 or p.max_gap_px <= 0:
-        return pieces
-    max_turn = np.deg2rad(p.max_gap_angle_deg)
-    ends: list[tuple[int, int, FloatArray, FloatArray, float]] = []  # piece, end, pos, dir, hw
-    trim: dict[int, float] = {}
-    for i in open_idx:
-        hw = float(np.median(g.halfwidth_along(pieces[i].rc)))
-        fit = max(8.0, p.fit_factor * 2.0 * hw)
-        trim[i] = min(1.5 * hw, 0.2 * float(_arclen(pieces[i].rc)[-1]))
-        for which in (0, 1):
-            pos, d = _end_geom(pieces[i].rc, which == 0, fit, trim[i])
-            ends.append((i, which, pos, d, hw))
-    out_dir = {(i, w): d for i, w, _, d, _ in ends}
-    cands = []
-    for (ia, wa, pa, da, ha), (ib, wb, pb, db, hb) in itertools.combinations(ends, 2):
-        if ia == ib:
-            continue
-        hidden = trim[ia] + trim[ib]
-        if p.gap_over_mask and _angle(da, -db) <= 2.0 * max_turn:  # else no bridge anyway
-            hidden = max(hidden, _on_mask(g.dt, pa, pb))
-        cost = _gap_cost(pa, da, pb, db, ha + hb, p.max_gap_px, max_turn, hidden)
-        if cost is not None:
-            cands.append((cost, float(np.hypot(*(pb - pa))), ia, wa, ib, wb))
-    cands.sort(key=lambda c: c[0])
-    # Union-find over pieces; each end joins at most once.
-    parent = list(range(len(pieces)))
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    joined: dict[tuple[int, int], tuple[int, int, float]] = {}
-    for cost, gap, ia, wa, ib, wb in cands:
-        if (ia, wa) in joined or (ib, wb) in joined or root(ia) == root(ib):
-            continue
-        parent[root(ia)] = root(ib)
-        f = float(np.clip(1.0 - 0.3 * gap / p.max_gap_px - 0.15 * cost, 0.3, 1.0))
-        joined[(ia, wa)] = (ib, wb, f)
-        joined[(ib, wb)] = (ia, wa, f)
-    if not joined:
-        return pieces
-    for (i, which) in joined:
-        pieces[i].rc = _cut(pieces[i].rc, which == 0, trim[i])
-    out = [pc for i, pc in enumerate(pieces) if pc.closed]
-    done: set[int] = set()
-    for i in open_idx:
-        if i in done:
-            continue
-        # Walk to one free end of this chain of pieces, then along it.
-        cur, end_in = i, 0
-        seen = {i}
-        while (cur, end_in) in joined:
-            nb, nbw, _ = joined[(cur, end_in)]
-            if nb in seen:
-                break
-            seen.add(nb)
-            cur, end_in = nb, 1 - nbw
-        # Now (cur, end_in) is a free end; traverse from it.
-        parts: list[FloatArray] = []
-        factors: list[float] = []
-        start_end = end_in
-        prev_dir = np.zeros(2)
-        while True:
-            done.add(cur)
-            pts = pieces[cur].rc if start_end == 0 else pieces[cur].rc[::-1]
-            factors += pieces[cur].factors
-            if parts:  # leave the previous piece along its end direction, enter this one
-                d_in = -out_dir[(cur, start_end)]
-                parts.append(_hermite(parts[-1][-1], prev_dir, pts[0], d_in))
-            parts.append(pts)
-            far = (cur, 1 - start_end)
-            prev_dir = out_dir.get(far, np.zeros(2))
-            if far not in joined:
-                break
-            nb, nbw, f = joined[far]
-            if nb in done:
-                break
-            factors.append(f)
-            cur, start_end = nb, nbw
-        out.append(_Piece(rc=np.concatenate([q for q in parts if len(q)]), factors=factors))
-    return out
-
-
-def _on_mask(dt: npt.NDArray[np.float32], a: FloatArray, b: FloatArray) -> float:
-    """Return the length (px) of the straight segment from rc ``a`` to rc ``b`` on the mask.
-
-    ``dt`` is the mask's (H, W) distance transform, 0 on the background.
-    """
-    length = float(np.hypot(*(b - a)))
-    t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length)) + 1))[:, None]
-    return on_mask_share(dt, a + t * (b - a)) * length
-
-
-#: A V round a hole (``_split_vs``): the path turns by over this many degrees ...
-V_TURN_DEG = 90.0
-#: ... between points this many cable widths before and after the vertex ...
-V_WINDOW = 1.5
-#: ... and its legs move apart over this many windows either side (``_legs_part``).
-V_LEGS = 4
-
-
-def _split_vs(pieces: list[_Piece], g: SkeletonGraph) -> list[_Piece]:
-    """Cut open paths at their Vs round a hole: two cables joined round a hidden crossing."""
-    out: list[_Piece] = []
-    for pc in pieces:
-        if pc.closed or len(pc.rc) < 10:
-            out.append(pc)
-            continue
-        win = V_WINDOW * 2.0 * float(np.median(g.halfwidth_along(pc.rc)))
-        cuts = sorted(k for k in _kinks(pc.rc, win) if _legs_part(pc.rc, k, win))
-        if not cuts:
-            out.append(pc)
-            continue
-        bounds = [0, *cuts, len(pc.rc) - 1]
-        out += [_Piece(rc=pc.rc[a:b + 1], factors=list(pc.factors))
-                for a, b in itertools.pairwise(bounds) if b - a >= 2]
-    return out
-
-
-def _kinks(rc: FloatArray, win: float) -> list[int]:
-    """Return the indices of a (K, 2) rc path's turns over ``V_TURN_DEG`` within ``win`` px."""
-    s = _arclen(rc)
-    if float(s[-1]) < 4.0 * win:
-        return []
-    i0 = np.searchsorted(s, s - win).clip(0, len(s) - 1)
-    i1 = np.searchsorted(s, s + win).clip(0, len(s) - 1)
-    d0 = rc - rc[i0]
-    d1 = rc[i1] - rc
-    n0 = np.hypot(*d0.T) + 1e-9
-    n1 = np.hypot(*d1.T) + 1e-9
-    turn = np.degrees(np.arccos(np.clip(np.sum(d0 * d1, axis=1) / (n0 * n1), -1.0, 1.0)))
-    turn[(s < win) | (s > s[-1] - win)] = 0.0
-    out: list[int] = []
-    while True:
-        k = int(np.argmax(turn))
-        if turn[k] < V_TURN_DEG:
-            return out
-        out.append(k)
-        turn[np.abs(s - s[k]) < 2.0 * win] = 0.0
-
-
-def _legs_part(rc: FloatArray, k: int, win: float) -> bool:
-    """Say whether the legs of the turn at ``rc[k]`` move apart at every step of ``win`` px.
-
-    Steps up to ``V_LEGS`` windows, as far as both legs go: the legs of a tight loop come
-    back together at its own crossing, two cables joined round a hidden crossing go apart.
-    """
-    s = _arclen(rc)
-    steps = np.arange(1, V_LEGS + 1) * win
-    a = np.searchsorted(s, s[k] - steps)
-    b = np.searchsorted(s, s[k] + steps)
-    both = (s[k] - steps >= 0.0) & (s[k] + steps <= s[-1])
-    sep = np.hypot(*(rc[a[both]] - rc[b[both]]).T)
-    return len(sep) >= 2 and bool(np.all(np.diff(sep) > 0.0))  # legs of a window: no test
-
-
 # --- ends ------------------------------------------------------------------------------------
 
 
@@ -641,7 +399,7 @@ def _extend_to_tips(rc: FloatArray, clean: npt.NDArray[np.bool_], g: SkeletonGra
     return np.concatenate(parts)
 
 
-def _inside_runs(pc: _Piece, pad: int, h: int, w: int) -> list[_Piece]:
+def _inside_runs(pc: Strand, pad: int, h: int, w: int) -> list[Strand]:
     """Split a path in padded rc into its runs inside the (h, w) image (a cable may leave it)."""
     r = pc.rc[:, 0] - pad
     c = pc.rc[:, 1] - pad
@@ -653,7 +411,7 @@ def _inside_runs(pc: _Piece, pad: int, h: int, w: int) -> list[_Piece]:
         return []
     breaks = np.flatnonzero(np.diff(idx) > 1)
     runs = np.split(idx, breaks + 1)
-    return [_Piece(rc=pc.rc[run], factors=pc.factors) for run in runs if len(run) >= 2]
+    return [Strand(rc=pc.rc[run], factors=pc.factors) for run in runs if len(run) >= 2]
 
 
 def _border_ends(rc: FloatArray, clean: npt.NDArray[np.bool_], g: SkeletonGraph, pad: int,
@@ -722,12 +480,12 @@ def _resample(rc: FloatArray, step: float) -> FloatArray:
     return np.stack([np.interp(t, s, rc[:, 0]), np.interp(t, s, rc[:, 1])], axis=1)
 
 
-def _width(pc: _Piece, g: SkeletonGraph) -> float:
+def _width(pc: Strand, g: SkeletonGraph) -> float:
     """Return the median width along a path, px (twice the distance transform)."""
     return 2.0 * float(np.median(g.halfwidth_along(pc.rc))) if len(pc.rc) else 0.0
 
 
-def _centreline(pc: _Piece, g: SkeletonGraph, p: TraceParams, pad: int) -> Centreline | None:
+def _centreline(pc: Strand, g: SkeletonGraph, p: TraceParams, pad: int) -> Centreline | None:
     """Smooth, resample and score a path; convert padded rc to image xy."""
     raw = _resample(pc.rc, 1.0)
     if len(raw) < 2:

@@ -11,7 +11,8 @@ from scipy.spatial import cKDTree
 
 from data.types import Centreline
 from detection.bending import path_bending, turn_cost
-from detection.skeleton import build_graph, clean_mask, skeletonise
+from detection.skeleton import build_graph
+from detection.thinning import clean_mask, skeletonise
 from detection.trace import PHOTO_MASKS, trace_mask
 
 FloatArray = npt.NDArray[np.float64]
