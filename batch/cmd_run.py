@@ -8,6 +8,7 @@ import os
 import sys
 from typing import Any
 
+from batch.frames import RunPlanner
 from batch.run import ExecutorKind, RunOptions, run
 
 
@@ -31,6 +32,10 @@ def register(sub: Any) -> None:
     p.add_argument("--force", action="store_true", help="redo frames already done")
     p.add_argument("--fail-fast", action="store_true", help="stop at the first failed frame")
     p.add_argument("--overlays", action="store_true", help="write an overlay PNG per frame")
+    p.add_argument("--planner", choices=[k.value for k in RunPlanner], default="paper",
+                   help="paper: every action of the paper's plan; lookahead: the one next "
+                        "move a cable model predicts to leave the lowest cost, for one arm "
+                        "(slower; needs the goal's path)")
     p.add_argument("--topic", help="the bag's image topic (default: the only one)")
     p.add_argument("--every", type=int, default=1, metavar="N", help="keep every N-th frame")
     p.add_argument("--start", type=float, metavar="S", help="seconds after the bag's start")
@@ -56,8 +61,9 @@ def main(args: argparse.Namespace) -> int:
             inputs=tuple(args.inputs), goal_file=args.goal, out_dir=args.out,
             workers=args.workers, executor=ExecutorKind(args.executor),
             scheduler=args.scheduler, force=args.force, fail_fast=args.fail_fast,
-            overlays=args.overlays, topic=args.topic, every=args.every, start_s=args.start,
-            stop_s=args.stop, camera_file=args.camera, progress=sys.stderr.isatty()))
+            overlays=args.overlays, planner=RunPlanner(args.planner), topic=args.topic,
+            every=args.every, start_s=args.start, stop_s=args.stop, camera_file=args.camera,
+            progress=sys.stderr.isatty()))
     finally:
         log.removeHandler(stderr)
     if args.quiet < 2:

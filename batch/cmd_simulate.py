@@ -80,6 +80,9 @@ def register(sub: Any) -> None:
                         "(geometric rope model); comma-separated: run on the same "
                         "experiments, compared side by side")
     p.add_argument("--max-actions", type=int, default=30)
+    p.add_argument("--arms", type=int, default=3, choices=(1, 2, 3),
+                   help="robot arms: one picks and places, the others hold the action's "
+                        "fixed points (default 3, the paper's; batch run plans for 1)")
     p.add_argument("--workers", type=int, default=1, metavar="W")
     p.add_argument("--filmstrips", action="store_true", help="one PNG per experiment")
     p.set_defaults(func=run)
@@ -158,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     exps = [e for pk in planners for e in protocol(
         args.experiments, args.seed, args.goals, pk, Perception(args.perception),
-        max_actions=args.max_actions)]
+        max_actions=args.max_actions, arms=args.arms)]
 
     # a bar on a terminal; a line per experiment in a log
     bar = ProgressBar(len(exps), "experiments", enabled=sys.stderr.isatty())
@@ -181,6 +184,7 @@ def run(args: argparse.Namespace) -> int:
     write_atomic(out / "steps.parquet", table_parquet_bytes(step_table))
     summary = {"experiments": args.experiments, "seed": args.seed, "goals": args.goals,
                "perception": args.perception, "max_actions": args.max_actions,
+               "arms": args.arms,
                **summarize(results, planners)}
     write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     write_atomic(out / "actions_hist.png", plot_actions(results, planners))

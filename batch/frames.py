@@ -11,6 +11,7 @@ import re
 import time
 import traceback
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -19,16 +20,27 @@ import numpy as np
 from batch.goal import GoalSpec, load_goal
 from batch.inputs import Frame
 from batch.overlay import draw_overlay
-from batch.plans import action_text
+from batch.plans import action_text, arm_limited, limit_holds, move_text
 from batch.robot import RobotConfig, load_robot
-from batch.sinks import ACTIONS_SCHEMA, Row, action_row, sequence_text, write_atomic, write_table
+from batch.sinks import (
+    ACTIONS_SCHEMA,
+    Row,
+    action_row,
+    move_row,
+    sequence_text,
+    write_atomic,
+    write_table,
+)
 from batch.urscript import Rejection, generate_script
+from data.board import BoardSpec
 from data.errors import GoalError
 from data.types import (
+    Action,
     Encoding,
     Failure,
     FailureReason,
     FrameDetection,
+    Plan,
     RegionGraph,
     Sequence,
 )
@@ -36,7 +48,9 @@ from detection.pipeline import Detector
 from routing.encode import encode_path, validate_sequence
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
+from routing.lookahead import Move, choose_move
 from routing.planner import plan
+from routing.predict import PhysicsPredictor
 
 #: The row key of a frame's traceback (not a report column: the run logs and drops it).
 TRACEBACK_KEY = "_traceback"
@@ -59,6 +73,13 @@ def frame_name(source: str, index: int, root: str, is_bag: bool) -> str:
     return f"{stem}_{index:06d}" if is_bag else stem
 
 
+class RunPlanner(StrEnum):
+    """Which planner writes a frame's actions."""
+
+    PAPER = "paper"  # every action of the paper's plan (one per edit)
+    LOOKAHEAD = "lookahead"  # the one next move predicted to leave the lowest cost
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """What every worker needs to process frames (picklable)."""
@@ -66,6 +87,7 @@ class RunConfig:
     goal_file: str
     out_dir: str
     overlays: bool = False
+    planner: RunPlanner = RunPlanner.PAPER
 
 
 class FrameProcessor:
@@ -82,6 +104,9 @@ class FrameProcessor:
             self.robot, _warnings = load_robot(g.robot)  # load_robot logs them
         self._goal_path = g.path_mm if g.path_mm is not None else (
             self._trace_goal_image(g.image) if g.image is not None else None)
+        if cfg.planner is RunPlanner.LOOKAHEAD and self._goal_path is None:
+            raise GoalError(f"{g.source}: $.goal: the lookahead planner lays the cable along "
+                            "the goal's path: give path_mm or image, not a sequence")
         self._goal_cache: dict[int, tuple[RegionGraph, Sequence | Encoding]] = {}
         warm_up()  # compile or load the planner kernels before the first frame
         if g.board is not None:
@@ -170,34 +195,56 @@ class FrameProcessor:
 
         t = time.perf_counter_ns()
         result = plan(graph, current, goal, bidirectional=self.goal.bidirectional)
+        move = self._lookahead(graph, result, current, goal, det.layout.board)
         row["plan_ms"] = (time.perf_counter_ns() - t) / 1e6
         row.update(
             current_sequence=sequence_text(result.current),
             goal_sequence=sequence_text(result.goal), cost=result.cost,
             n_actions=len(result.actions), done=result.done, reversed=result.reversed,
             next_action=(action_text(result, result.actions[0]) if result.actions else None),
-            status="ok", error=None)
-        actions = [action_row(frame.source, frame.index, a, det.layout.pose)
-                   for a in result.actions]
+            planner=self.cfg.planner.value, status="ok", error=None)
+        todo: list[Action | Move] = list(result.actions)
+        if move is not None:
+            todo = [move[0]]
+            row.update(n_actions=1, next_action=move_text(move[0]), predicted_cost=move[1])
+            actions = [move_row(frame.source, frame.index, 0, move[0], move[1],
+                                det.layout.pose)]
+        else:
+            actions = [action_row(frame.source, frame.index, a, det.layout.pose)
+                       for a in result.actions]
         write_table(actions, ACTIONS_SCHEMA, self.out / "actions" / f"{name}.csv",
                     self.out / "actions" / f"{name}.parquet")
-        if self.robot is not None and result.actions:
-            script = generate_script(result.actions, self.robot)
+        if self.robot is not None and todo:
+            script = generate_script(todo, self.robot)
             if isinstance(script, Rejection):
                 row.update(status=FailureReason.UNREACHABLE.value, error=script.detail)
             else:
                 write_atomic(self.out / "urscript" / f"{name}.script", script.text)
         if self.cfg.overlays:
-            self._overlay(frame, det, graph, goal, result, name)
+            self._overlay(frame, det, graph, goal, result, name,
+                          None if move is None else move[0])
         return actions
 
+    def _lookahead(self, graph: RegionGraph, result: Plan, current: Encoding,
+                   goal: Sequence | Encoding, board: BoardSpec) -> tuple[Move, float] | None:
+        """Return the lookahead's next move for one arm and its predicted cost, or None
+        (the paper planner, or nothing left to do)."""
+        if self.cfg.planner is not RunPlanner.LOOKAHEAD or result.done:
+            return None
+        assert isinstance(goal, Encoding)  # checked in __init__: the goal has a path
+        model = PhysicsPredictor(board)
+        choice = choose_move(graph, result, current, goal, predict=arm_limited(model))
+        if choice is None:  # pragma: no cover - a plan that is not done has a move
+            return None
+        return limit_holds(choice.move), choice.predicted_cost
+
     def _overlay(self, frame: Frame, det: FrameDetection, graph: RegionGraph,
-                 goal: Any, result: Any, name: str) -> None:
+                 goal: Any, result: Any, name: str, move: Move | None) -> None:
         import cv2
 
         assert frame.image is not None
         goal_mm = goal.path_mm if isinstance(goal, Encoding) else None
-        img = draw_overlay(frame.image, det, graph, result, goal_mm)
+        img = draw_overlay(frame.image, det, graph, result, goal_mm, move)
         ok, buf = cv2.imencode(".png", img)
         if ok:
             write_atomic(self.out / "overlays" / f"{name}.png", buf.tobytes())

@@ -7,6 +7,7 @@ import numpy as np
 import numpy.typing as npt
 
 from data.types import FloatArray, FrameDetection, Plan, RegionGraph
+from routing.lookahead import Move
 
 U8Image = npt.NDArray[np.uint8]
 
@@ -27,10 +28,11 @@ def _px(det: FrameDetection, pts_mm: FloatArray) -> npt.NDArray[np.int32]:
 
 
 def draw_overlay(image: U8Image, det: FrameDetection, graph: RegionGraph, plan: Plan,
-                 goal_mm: FloatArray | None) -> U8Image:
+                 goal_mm: FloatArray | None, move: Move | None = None) -> U8Image:
     """Return a copy of the (H, W, 3) uint8 BGR frame with the board's regions and ids, the
     detected cable (red), the goal (green), and the actions as arrows from pick to place with
-    their fixed points marked (magenta)."""
+    their fixed points marked (magenta); with a planner ``move``, that move instead (its carry
+    through its way points)."""
     out = image.copy()
     scale = max(1.0, out.shape[1] / 1280)
     thick = max(1, round(2 * scale))
@@ -47,7 +49,12 @@ def draw_overlay(image: U8Image, det: FrameDetection, graph: RegionGraph, plan: 
         cv2.polylines(out, [_px(det, goal_mm)], False, _GOAL, thick, cv2.LINE_AA)
     cable = np.round(det.cable.points_px).astype(np.int32)
     cv2.polylines(out, [cable], False, _CABLE, thick, cv2.LINE_AA)
-    for a in plan.actions:
+    if move is not None:
+        pts = _px(det, np.array([move.pick_mm, *move.via_mm, move.place_mm]))
+        cv2.polylines(out, [pts[:-1]], False, _ARROW, thick + 1, cv2.LINE_AA)
+        cv2.arrowedLine(out, tuple(map(int, pts[-2])), tuple(map(int, pts[-1])), _ARROW,
+                        thick + 1, cv2.LINE_AA, tipLength=0.15)
+    for a in plan.actions if move is None else ():
         p, q = _px(det, np.array([a.pick_mm, a.place_mm]))
         cv2.arrowedLine(out, tuple(map(int, p)), tuple(map(int, q)), _ARROW, thick + 1,
                         cv2.LINE_AA, tipLength=0.15)
@@ -57,7 +64,9 @@ def draw_overlay(image: U8Image, det: FrameDetection, graph: RegionGraph, plan: 
             if f is not None:
                 c = _px(det, np.array([f]))[0]
                 cv2.circle(out, (int(c[0]), int(c[1])), 4 * thick, _FIXED, thick, cv2.LINE_AA)
-    text = f"cost {plan.cost:g}, {len(plan.actions)} actions" + (" (done)" if plan.done else "")
+    text = f"cost {plan.cost:g}, " + (f"{len(plan.actions)} actions" if move is None else
+                                      f"next move: {move.label}") + \
+        (" (done)" if plan.done else "")
     _label(out, text, (10, int(24 * scale)), 0.7 * scale, (20, 20, 20), thick)
     for k, (name, colour) in enumerate(_LEGEND):
         y = int((48 + 20 * k) * scale)

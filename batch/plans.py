@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -11,8 +12,10 @@ import numpy as np
 
 from data.board import XY
 from data.errors import InputError
-from data.types import Action, EditKind, Encoding, Plan, RegionGraph, Sequence
+from data.types import Action, EditKind, Encoding, FloatArray, Plan, RegionGraph, Sequence
 from routing.encode import encode_path, parse_sequence, validate_sequence
+from routing.lookahead import Move
+from routing.predict import Predictor
 
 
 def read_path_mm(obj: Any, where: str) -> np.ndarray:
@@ -97,3 +100,26 @@ def action_text(plan: Plan, a: Action) -> str:
     return (f"{what}: pick ({a.pick_mm[0]:.1f}, {a.pick_mm[1]:.1f}) mm, place "
             f"({a.place_mm[0]:.1f}, {a.place_mm[1]:.1f}) mm, cost {a.cost:g}"
             + (f", hold {fixed}" if fixed else ""))
+
+
+def move_text(move: Move) -> str:
+    """Return one line describing a planner move."""
+    via = f", via {len(move.via_mm)} points" if move.via_mm else ""
+    return (f"{move.label}: pick ({move.pick_mm[0]:.1f}, {move.pick_mm[1]:.1f}) mm, place "
+            f"({move.place_mm[0]:.1f}, {move.place_mm[1]:.1f}) mm{via}")
+
+
+def limit_holds(move: Move, arms: int = 1) -> Move:
+    """Return the move with the holds that ``arms`` arms can do: one picks, carries and
+    places, the others hold (one arm: no holds)."""
+    keep = max(0, arms - 1)
+    return replace(move, holds_mm=move.holds_mm[:keep]) if len(move.holds_mm) > keep else move
+
+
+def arm_limited(predict: Predictor, arms: int = 1) -> Predictor:
+    """Return ``predict`` for the moves ``arms`` arms can do (:func:`limit_holds`)."""
+
+    def limited(path: FloatArray, move: Move) -> FloatArray:
+        return predict(path, limit_holds(move, arms))
+
+    return limited

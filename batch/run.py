@@ -24,7 +24,7 @@ from typing import Any
 
 from batch.bags import bag_info, split_bag
 from batch.camera import CameraCalibration, load_camera_file
-from batch.frames import TRACEBACK_KEY, FrameProcessor, RunConfig, frame_name
+from batch.frames import TRACEBACK_KEY, FrameProcessor, RunConfig, RunPlanner, frame_name
 from batch.html_report import write_html_report
 from batch.inputs import Source, SourceKind, iter_source_frames, list_sources
 from batch.progress import ProgressBar
@@ -60,6 +60,7 @@ class RunOptions:
     force: bool = False
     fail_fast: bool = False
     overlays: bool = False
+    planner: RunPlanner = RunPlanner.PAPER
     topic: str | None = None
     every: int = 1
     start_s: float | None = None
@@ -222,7 +223,7 @@ def run(opts: RunOptions) -> RunSummary:
 
 def _run(opts: RunOptions, out: Path, t0: float) -> RunSummary:
     cfg = RunConfig(goal_file=str(Path(opts.goal_file).resolve()), out_dir=str(out.resolve()),
-                    overlays=opts.overlays)
+                    overlays=opts.overlays, planner=opts.planner)
     if opts.workers < 1:
         raise InputError(f"--workers: expected a positive integer, got {opts.workers!r}")
     _PROCESSORS.clear()  # files may have changed since an earlier run in this process

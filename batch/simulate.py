@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from batch.plans import arm_limited, limit_holds
 from data.board import BoardSpec, load_board
 from data.errors import SimulationError
 from data.sim import CableSim
@@ -76,10 +77,12 @@ class Experiment:
     perception: Perception = Perception.STATE
     max_actions: int = 30
     board: str = "nist-atb3"
+    arms: int = 3  # one picks and places, the others hold the action's fixed points
 
 
 def protocol(n: int, seed: int, goals: str, planner: PlannerKind,
-             perception: Perception, *, max_actions: int = 30) -> list[Experiment]:
+             perception: Perception, *, max_actions: int = 30,
+             arms: int = 3) -> list[Experiment]:
     """Return the experiments: with ``both``, 15% curated goals (30 of the paper's 200).
 
     Equal ``(n, seed, goals)`` give the same cables and goals whatever the planner.
@@ -90,7 +93,7 @@ def protocol(n: int, seed: int, goals: str, planner: PlannerKind,
     for k in range(n):
         kind = GoalKind.CURATED if k >= n - n_curated else GoalKind.RANDOM
         out.append(Experiment(k, seed, kind, (k % n_cur) if kind is GoalKind.CURATED else None,
-                              planner, perception, max_actions))
+                              planner, perception, max_actions, arms=arms))
     return out
 
 
@@ -187,6 +190,8 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
         predictor = oracle_predictor(board)
     else:
         predictor = PhysicsPredictor(board)
+    if exp.arms < 3:  # the model predicts the moves the arms can do
+        predictor = arm_limited(predictor, exp.arms)
     failed: set[tuple[int, ...]] = set()
     # per sequence, the moves made from it that did not lower the cost (lookahead only)
     tabu: dict[tuple[int, ...], set[tuple[str, int, int]]] = {}
@@ -221,6 +226,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
             break
         if actions >= exp.max_actions:
             break
+        move = limit_holds(move, exp.arms)
         if keep_frames:
             res.frames.append((current.path_mm.copy(), move))
         rec = sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm),

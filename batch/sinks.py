@@ -23,8 +23,10 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
+from data.board import XY
 from data.errors import InputError
 from data.types import Action, BoardPose, Sequence
+from routing.lookahead import Move
 
 #: One row of a table: column name -> value (None for null).
 Row = dict[str, Any]
@@ -85,6 +87,8 @@ REPORT_SCHEMA = pa.schema([
     pa.field("done", pa.bool_()),
     pa.field("next_action", pa.string()),
     pa.field("reversed", pa.bool_()),
+    pa.field("planner", pa.string()),  # "paper" or "lookahead"
+    pa.field("predicted_cost", pa.float64()),  # the lookahead's prediction after its move
     *_MS,
     pa.field("cable_length_mm", pa.float64()),
     pa.field("confidence", pa.float64()),
@@ -109,6 +113,9 @@ ACTIONS_SCHEMA = pa.schema([
     pa.field("fixed_before_y_mm", pa.float64()),
     pa.field("fixed_after_x_mm", pa.float64()),
     pa.field("fixed_after_y_mm", pa.float64()),
+    # the lookahead's move: its carry's way points "x,y;x,y" (mm) and predicted cost
+    pa.field("via_mm", pa.string()),
+    pa.field("predicted_cost", pa.float64()),
 ])
 
 
@@ -122,16 +129,31 @@ def action_row(source: str, frame: int, action: Action, pose: BoardPose | None) 
     row: Row = {"source": source, "frame": frame, "step": action.step,
                 "kind": action.kind.value, "i": action.i, "j": action.j,
                 "region_from": action.region_from, "region_to": action.region_to,
-                "pick_x_mm": action.pick_mm[0], "pick_y_mm": action.pick_mm[1],
-                "place_x_mm": action.place_mm[0], "place_y_mm": action.place_mm[1],
+                **_pick_place(action.pick_mm, action.place_mm, pose),
                 "cost": action.cost, "fixed_before": action.fixed_before,
                 "fixed_after": action.fixed_after}
     for name, pt in (("fixed_before", action.fixed_before_mm),
                      ("fixed_after", action.fixed_after_mm)):
         row[f"{name}_x_mm"] = None if pt is None else pt[0]
         row[f"{name}_y_mm"] = None if pt is None else pt[1]
+    return row
+
+
+def move_row(source: str, frame: int, step: int, move: Move, predicted_cost: float,
+             pose: BoardPose | None) -> Row:
+    """Return a planner move's row of ``ACTIONS_SCHEMA`` (its ``kind`` is the move's label)."""
+    return {"source": source, "frame": frame, "step": step, "kind": move.label,
+            **_pick_place(move.pick_mm, move.place_mm, pose),
+            "via_mm": ";".join(f"{x:.2f},{y:.2f}" for x, y in move.via_mm) or None,
+            "predicted_cost": predicted_cost}
+
+
+def _pick_place(pick: XY, place: XY, pose: BoardPose | None) -> Row:
+    """Return the pick and place columns, mm, and px when the board ``pose`` is known."""
+    row: Row = {"pick_x_mm": pick[0], "pick_y_mm": pick[1],
+                "place_x_mm": place[0], "place_y_mm": place[1]}
     if pose is not None:
-        px = pose.mm_to_px(np.array([action.pick_mm, action.place_mm], dtype=np.float64))
+        px = pose.mm_to_px(np.array([pick, place], dtype=np.float64))
         row.update(pick_x_px=float(px[0, 0]), pick_y_px=float(px[0, 1]),
                    place_x_px=float(px[1, 0]), place_y_px=float(px[1, 1]))
     return row

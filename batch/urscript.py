@@ -3,7 +3,8 @@
 A program is one ``def name(): ... end`` with no trailing call (a program sent to the
 controller is run as it is). It sets the TCP and payload, then for each action: a fixed
 message with the action's number, approach above the pick point, descend, grasp, lift to the
-carry height, carry, descend at the place point, release, retreat. Poses are
+carry height, carry (through the move's way points, for the lookahead planner's moves),
+descend at the place point, release, retreat. Poses are
 ``p[x, y, z, rx, ry, rz]`` in metres in the base frame with a fixed tool-down orientation.
 
 Checks before writing: every target and points along every straight move between targets
@@ -37,8 +38,10 @@ from batch.robot import (
     RobotModel,
     SocketGripper,
 )
+from data.board import XY
 from data.errors import ScriptError
-from data.types import Action, EditKind, Failure, FailureReason
+from data.types import Action, Failure, FailureReason
+from routing.lookahead import Move
 
 FloatArray = npt.NDArray[np.float64]
 XYZ = tuple[float, float, float]
@@ -52,8 +55,10 @@ SEGMENT_STEP_MM = 20.0
 #: The socket name used for a Robotiq gripper.
 _SOCKET = "gripper"
 _NAME_RE = re.compile(r"[a-z][a-z0-9_]{0,39}")
-_KIND_TEXT = {EditKind.REPLACE: "replace", EditKind.REMOVE: "remove",
-              EditKind.INSERT: "insert"}
+#: The words a program's messages may hold: a plan edit's kind or a planner move's label;
+#: anything else is written as "move" (text from elsewhere never reaches a program).
+_KIND_TEXT = frozenset({"replace", "remove", "insert", "paper", "free", "end", "stretch",
+                        "match", "thread", "lay", "lay-start", "finish"})
 
 
 class TargetName(StrEnum):
@@ -62,6 +67,7 @@ class TargetName(StrEnum):
     APPROACH = "approach"
     PICK = "pick"
     LIFT = "lift"
+    VIA = "via"  # a way point of the carry, at the carry height (planner moves only)
     CARRY = "carry"
     PLACE = "place"
     RETREAT = "retreat"
@@ -115,6 +121,28 @@ class Script:
     targets: tuple[Target, ...]
 
 
+@dataclass(frozen=True)
+class Stroke:
+    """One pick, carry and place a program executes, board frame, mm (x, y)."""
+
+    step: int
+    kind: str
+    pick_mm: XY
+    place_mm: XY
+    via_mm: tuple[XY, ...] = ()
+
+
+def strokes(actions: Iterable[Action | Move]) -> list[Stroke]:
+    """Return plan actions (their steps) or planner moves (numbered in order) as strokes."""
+    out = []
+    for k, a in enumerate(actions):
+        if isinstance(a, Action):
+            out.append(Stroke(a.step, a.kind.value, a.pick_mm, a.place_mm))
+        else:
+            out.append(Stroke(k, a.label, a.pick_mm, a.place_mm, a.via_mm))
+    return out
+
+
 # --- geometry --------------------------------------------------------------------------------
 
 
@@ -132,8 +160,9 @@ def _height_above_board(robot: RobotConfig, base_mm: FloatArray) -> float:
     return float(local[2])
 
 
-def plan_targets(actions: Iterable[Action], robot: RobotConfig) -> list[Target]:
-    """Return the six targets of each action, board and base frames, in order."""
+def plan_targets(actions: Iterable[Stroke], robot: RobotConfig) -> list[Target]:
+    """Return the targets of each stroke (six, and one per way point), board and base frames,
+    in order."""
     h = robot.heights
     out: list[Target] = []
     for a in actions:
@@ -141,6 +170,7 @@ def plan_targets(actions: Iterable[Action], robot: RobotConfig) -> list[Target]:
         pts = [(TargetName.APPROACH, (px, py, h.approach_mm)),
                (TargetName.PICK, (px, py, h.pick_mm)),
                (TargetName.LIFT, (px, py, h.carry_mm)),
+               *((TargetName.VIA, (vx, vy, h.carry_mm)) for vx, vy in a.via_mm),
                (TargetName.CARRY, (qx, qy, h.carry_mm)),
                (TargetName.PLACE, (qx, qy, h.pick_mm)),
                (TargetName.RETREAT, (qx, qy, h.approach_mm))]
@@ -286,7 +316,7 @@ def _gripper(robot: RobotConfig, close: bool) -> list[str]:
     return [*lines, f"sleep({_n(g.settle_s)})"]
 
 
-def render_script(robot: RobotConfig, actions: list[Action], targets: list[Target],
+def render_script(robot: RobotConfig, actions: list[Stroke], targets: list[Target],
                   name: str) -> str:
     """Return the program text for checked targets (no checks here: see generate_script)."""
     s = robot.speeds
@@ -299,37 +329,31 @@ def render_script(robot: RobotConfig, actions: list[Action], targets: list[Targe
             f"[{', '.join(_n(c / 1000.0) for c in robot.payload_cog_mm)}])",
             *_gripper_setup(robot),
             *_gripper(robot, close=False)]
-    by_step: dict[int, dict[TargetName, Target]] = {}
+    by_step: dict[int, list[Target]] = {}
     for t in targets:
-        by_step.setdefault(t.step, {})[t.name] = t
+        by_step.setdefault(t.step, []).append(t)
     for k, a in enumerate(actions):
-        tg = by_step[a.step]
-
-        def move(n: TargetName, joint: bool = False, tg: dict[TargetName, Target] = tg) -> str:
-            pose = _pose_text(tg[n].base_mm, tool)
-            return f"movej({pose}, {movej})" if joint else f"movel({pose}, {movel})"
-
-        body += [f'textmsg("cable routing: {_KIND_TEXT[a.kind]}, action ", {int(a.step)})',
-                 move(TargetName.APPROACH, joint=k == 0),
-                 move(TargetName.PICK),
-                 *_gripper(robot, close=True),
-                 move(TargetName.LIFT),
-                 move(TargetName.CARRY),
-                 move(TargetName.PLACE),
-                 *_gripper(robot, close=False),
-                 move(TargetName.RETREAT)]
+        kind = a.kind if a.kind in _KIND_TEXT else "move"
+        body.append(f'textmsg("cable routing: {kind}, action ", {int(a.step)})')
+        for t in by_step[a.step]:
+            pose = _pose_text(t.base_mm, tool)
+            joint = k == 0 and t.name is TargetName.APPROACH
+            body.append(f"movej({pose}, {movej})" if joint else f"movel({pose}, {movel})")
+            if t.name in (TargetName.PICK, TargetName.PLACE):
+                body += _gripper(robot, close=t.name is TargetName.PICK)
     if isinstance(robot.gripper, SocketGripper):
         body.append(f'socket_close("{_SOCKET}")')
     body.append('textmsg("cable routing: done")')
     return f"def {name}():\n" + "".join(f"  {line}\n" for line in body) + "end\n"
 
 
-def generate_script(actions: Iterable[Action], robot: RobotConfig,
+def generate_script(actions: Iterable[Action | Move], robot: RobotConfig,
                     name: str = "cable_routing") -> Script | Rejection:
     """Check every target of ``actions`` and return the program, or why it was refused.
 
     Args:
-        actions: in execution order; pick and place points in the board frame, mm.
+        actions: plan actions or planner moves, in execution order; their points in the
+            board frame, mm. The moves' holds are not executed (one arm).
         name: the program's name, ``[a-z][a-z0-9_]*`` (checked: it is not input data).
 
     Raises:
@@ -337,7 +361,7 @@ def generate_script(actions: Iterable[Action], robot: RobotConfig,
     """
     if not _NAME_RE.fullmatch(name):
         raise ScriptError(f"program name {name!r} must match {_NAME_RE.pattern}")
-    acts = list(actions)
+    acts = strokes(actions)
     if len({a.step for a in acts}) != len(acts):
         raise ScriptError(f"action steps are not unique: {[a.step for a in acts]!r}")
     targets = plan_targets(acts, robot)

@@ -254,6 +254,51 @@ def test_robot_scripts_are_written_checked_or_refused(images: Path, tmp_path: Pa
     assert not (out / "urscript").exists() or not any((out / "urscript").iterdir())
 
 
+def test_lookahead_planner_writes_its_one_checked_move_per_frame(images: Path,
+                                                                 tmp_path: Path) -> None:
+    from tests.batch.script_checker import check_script
+
+    goal = _goal(tmp_path, robot=_robot(tmp_path, [-190.0, 130.0, 0.0]))
+    out = tmp_path / "out"
+    main(["run", str(images), "--goal", str(goal), "--out", str(out), "--workers", "1",
+          "--planner", "lookahead"])
+    rows = [r for r in _report(out) if r["status"] == "ok"]
+    assert len(rows) == 2  # two of the three scenes are found (as in the paper run)
+    actions = pq.read_table(out / "actions.parquet").to_pylist()
+    for r in rows:
+        assert r["planner"] == "lookahead"
+        assert not r["done"]
+        assert r["n_actions"] == 1
+        assert r["predicted_cost"] is not None
+        assert r["predicted_cost"] >= 0
+        (a,) = [a for a in actions if a["source"] == r["source"]]
+        assert a["kind"] in ("paper", "free", "end", "stretch", "match", "thread", "lay",
+                             "lay-start", "finish")
+        assert str(r["next_action"]).startswith(f"{a['kind']}: pick")
+        assert a["fixed_before_x_mm"] is None
+        assert a["fixed_after_x_mm"] is None
+        vias = [tuple(map(float, p.split(","))) for p in (a["via_mm"] or "").split(";") if p]
+        text = (out / "urscript" / f"{r['name']}.script").read_text()
+        caps = {"movel": (1.2, 0.25), "movej": (1.4, 1.05)}
+        assert check_script(text, caps) == []
+        moves = [ln for ln in text.splitlines() if ln.strip().startswith(("movel", "movej"))]
+        assert len(moves) == 6 + len(vias)
+    assert any(a["via_mm"] for a in actions)  # a lay or thread, carried along the goal
+    run_json = json.loads((out / "run.json").read_text())
+    assert run_json["configuration"]["planner"] == "lookahead"
+
+
+def test_lookahead_planner_needs_the_goal_path(images: Path, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    goal = tmp_path / "goal.json"
+    goal.write_text(json.dumps({"board": "nist-atb3", "goal": {"sequence": [-1, 14, -1]}}))
+    out = tmp_path / "out"
+    assert main(["run", str(images), "--goal", str(goal), "--out", str(out),
+                 "--planner", "lookahead"]) == 2
+    assert "$.goal" in capsys.readouterr().err
+    assert not (out / "report.csv").exists()
+
+
 def test_fail_fast_stops_at_the_first_failed_frame(images: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     assert main(["run", str(images), "--goal", str(_goal(tmp_path)), "--out", str(out),

@@ -85,6 +85,18 @@ def test_a_crash_is_the_experiment_s_error() -> None:
     assert "curated goal without an index" in res.row["error"]
 
 
+def test_one_arm_moves_hold_nothing() -> None:
+    holds = {}
+    for arms in (3, 1):
+        exp = Experiment(0, 0, GoalKind.RANDOM, planner=PlannerKind.PAPER, max_actions=3,
+                         arms=arms)
+        res = run_experiment(exp)
+        assert res.row.get("error") is None
+        holds[arms] = [s["holds"] for s in res.steps]
+    assert max(holds[3]) > 0  # the paper's moves hold their fixed points with two more arms
+    assert holds[1] == [0] * len(holds[1])
+
+
 def test_protocol_is_the_paper_s() -> None:
     exps = protocol(200, 0, "both", PlannerKind.PAPER, Perception.STATE)
     kinds = [e.goal_kind for e in exps]

@@ -25,6 +25,7 @@ from batch.robot import (
 from batch.urscript import Rejection, Script, TargetName, generate_script, has_ik
 from data.errors import ScriptError
 from data.types import Action, EditKind, FailureReason
+from routing.lookahead import Move
 from tests.batch.script_checker import check_script
 
 CAPS = {"movel": (SPEED_CAPS.accel_mm_s2 / 1000.0, SPEED_CAPS.linear_mm_s / 1000.0),
@@ -106,6 +107,32 @@ def test_script_moves_through_the_targets_in_metres() -> None:
     # grasp between descending to the pick and lifting, release before the retreat
     i_pick = lines.index(next(ln for ln in lines if "0.005000" in ln))
     assert lines[i_pick + 1] == 'socket_send_line("SET POS 255", "gripper")'
+
+
+def test_a_planner_move_is_carried_through_its_way_points_without_its_holds() -> None:
+    cfg = config()
+    vias = ((60.0, 60.0), (90.0, 120.0), (120.0, 150.0))
+    move = Move((20.0, 30.0), (150.0, 180.0), ((5.0, 5.0),), "lay", via_mm=vias)
+    s = script_of(cfg, [move])
+    assert [t.name.value for t in s.targets] == [
+        "approach", "pick", "lift", "via", "via", "via", "carry", "place", "retreat"]
+    poses = motion_poses(s.text)
+    assert len(poses) == len(s.targets)
+    carry = [t.board_mm for t in s.targets if t.name in (TargetName.VIA, TargetName.CARRY)]
+    assert [c[:2] for c in carry] == [*vias, (150.0, 180.0)]
+    assert len({c[2] for c in carry}) == 1  # all at the carry height
+    assert 'textmsg("cable routing: lay, action ", 0)' in s.text
+    # a way point out of the workspace is refused, naming it
+    far = generate_script([dataclasses.replace(move, via_mm=((60.0, 60.0), (900.0, 0.0)))],
+                          cfg)
+    assert isinstance(far, Rejection)
+    assert far.target.startswith(("via", "move lift->via", "move via->via"))
+    # a label that is not one of the planner's words never reaches the program
+    odd = generate_script([dataclasses.replace(move, label='x"); halt(); textmsg("')], cfg)
+    assert isinstance(odd, Script)
+    assert "halt()" not in odd.text
+    assert "x\"" not in odd.text
+    assert 'textmsg("cable routing: move, action ", 0)' in odd.text
 
 
 def test_board_rotation_and_tilt_map_points_into_the_base_frame() -> None:
