@@ -12,7 +12,7 @@ within max(3, width / 2) of the path and 97 % of the path within that of the cab
 per group (1 cable, 2-3, 4-5), per bucket of the crossing angle between two cables (a crossing
 is right when both its cables are), with the median and 90th-percentile ms per mask.
 
-    python bench/trace.py [--n 40] [--seed 0] [--sizes 640x480,1280x720]
+    python bench/trace.py [--n 40] [--seed 0] [--sizes 640x480,1280x720] [--clean]
 """
 
 from __future__ import annotations
@@ -136,8 +136,13 @@ def ragged(mask: npt.NDArray[np.uint8], rng: np.random.Generator,
     return out.astype(np.uint8) * 255
 
 
-def make_scene(rng: np.random.Generator, w: int, h: int, k: int) -> Scene:
-    """Draw a mask of ``k`` cables with the damage a segmentation network does."""
+def make_scene(rng: np.random.Generator, w: int, h: int, k: int,
+               damage: bool = True) -> Scene:
+    """Draw a mask of ``k`` cables with the damage a segmentation network does.
+
+    Without ``damage`` the mask is the cables' union alone (the same cables: the random
+    draws are the same).
+    """
     base = rng.uniform(8, 40)
     while True:
         cables, widths = [], []
@@ -163,6 +168,7 @@ def make_scene(rng: np.random.Generator, w: int, h: int, k: int) -> Scene:
         for j in range(i + 1, k):
             for ang in crossings(cables[i], cables[j]):
                 cross.append((i, j, ang))
+    drawn = mask.copy()
     # Blobs at a third of the crossings: fill around the crossing point.
     for i in range(k):
         for j in range(i + 1, k):
@@ -171,20 +177,20 @@ def make_scene(rng: np.random.Generator, w: int, h: int, k: int) -> Scene:
             if len(near) and rng.random() < 0.33:
                 pt = cables[i][near[len(near) // 2]]
                 r = 0.5 * max(widths[i], widths[j]) * rng.uniform(1.0, 1.6)
-                cv2.circle(mask, (int(pt[0]), int(pt[1])), int(r), 255, -1)
-    mask = ragged(mask, rng, float(np.mean(widths)))
+                cv2.circle(drawn, (int(pt[0]), int(pt[1])), int(r), 255, -1)
+    drawn = ragged(drawn, rng, float(np.mean(widths)))
     for c, cw in zip(cables, widths, strict=True):  # drop-out holes inside the cable
         for i in rng.integers(0, len(c), int(rng.integers(0, 4))):
-            cv2.circle(mask, (int(c[i, 0]), int(c[i, 1])), max(1, int(cw * 0.15)), 0, -1)
+            cv2.circle(drawn, (int(c[i, 0]), int(c[i, 1])), max(1, int(cw * 0.15)), 0, -1)
     if rng.random() < 0.2:  # a component hides part of one cable
         c = cables[0]
         pt = c[int(rng.integers(len(c) // 5, 4 * len(c) // 5))]
         r = min(widths[0] * rng.uniform(0.6, 1.2), 18.0)  # gaps within the default 40 px
-        cv2.circle(mask, (int(pt[0]), int(pt[1])), int(r), 0, -1)
+        cv2.circle(drawn, (int(pt[0]), int(pt[1])), int(r), 0, -1)
     for _ in range(int(rng.integers(0, 6))):  # specks
-        cv2.circle(mask, (int(rng.integers(0, w)), int(rng.integers(0, h))),
+        cv2.circle(drawn, (int(rng.integers(0, w)), int(rng.integers(0, h))),
                    int(rng.integers(1, 4)), 255, -1)
-    return Scene(mask, cables, widths, cross)
+    return Scene(drawn if damage else mask, cables, widths, cross)
 
 
 def covered(curve: FloatArray, path: FloatArray, tol: float) -> bool:
@@ -198,6 +204,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=40, help="masks per group and frame size")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sizes", default="640x480,1280x720")
+    ap.add_argument("--clean", action="store_true",
+                    help="the same cables in undamaged masks (their union alone)")
     args = ap.parse_args()
     trace_mask(np.pad(np.ones((5, 40), np.uint8), 10))  # warm-up (imports, caches)
     out: dict[str, object] = {}
@@ -211,7 +219,7 @@ def main() -> None:
         for name, (k0, k1) in GROUPS.items():
             right = total = 0
             for _ in range(args.n):
-                sc = make_scene(rng, w, h, int(rng.integers(k0, k1 + 1)))
+                sc = make_scene(rng, w, h, int(rng.integers(k0, k1 + 1)), not args.clean)
                 t0 = time.perf_counter()
                 paths = trace_mask(sc.mask)
                 times.append((time.perf_counter() - t0) * 1e3)
