@@ -6,9 +6,18 @@ import argparse
 import json
 from typing import Any
 
-from batch.plans import action_text, load_configuration, plan_to_dict
+from batch.plans import (
+    action_text,
+    load_configuration,
+    lookahead_move,
+    move_text,
+    move_to_dict,
+    plan_to_dict,
+)
 from batch.sinks import sequence_text
 from data.board import load_board
+from data.errors import InputError
+from data.types import Encoding
 from routing.graph import build_graph
 from routing.planner import plan
 
@@ -25,6 +34,11 @@ def register(sub: Any) -> None:
                    help="the cable has a head and a tail: do not match the reversed goal")
     p.add_argument("--keep-slack", action="store_true",
                    help="do not reduce slack when encoding path files")
+    p.add_argument("--planner", choices=("paper", "lookahead"), default="paper",
+                   help="lookahead: also the one next move a cable model predicts to leave "
+                        "the lowest cost (X and Y must be path files)")
+    p.add_argument("--arms", type=int, choices=(1, 2, 3), default=1,
+                   help="with --planner lookahead: arms to move and hold (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
 
@@ -35,9 +49,21 @@ def run(args: argparse.Namespace) -> int:
     graph = build_graph(board)
     current = load_configuration(graph, args.current, reduce_slack=not args.keep_slack)
     goal = load_configuration(graph, args.goal, reduce_slack=not args.keep_slack)
+    if args.planner == "lookahead":
+        for name, conf in (("--current", current), ("--goal", goal)):
+            if not isinstance(conf, Encoding):
+                raise InputError(f"{name}: the lookahead planner needs a path file "
+                                 f"({{\"path_mm\": ...}}), got the sequence {conf!r}")
     result = plan(graph, current, goal, bidirectional=not args.one_way)
+    move = None
+    if args.planner == "lookahead":
+        assert isinstance(current, Encoding)
+        assert isinstance(goal, Encoding)
+        move = lookahead_move(graph, result, current, goal, board, args.arms)
     if args.json:
         out = {"board": board.name, **plan_to_dict(result)}
+        if args.planner == "lookahead":
+            out["lookahead"] = None if move is None else move_to_dict(*move)
         print(json.dumps(out))
         return 0
     print(f"board:   {board.name} ({graph.n_regions} regions, {len(graph.tunnels)} tunnel "
@@ -52,4 +78,8 @@ def run(args: argparse.Namespace) -> int:
     print("actions (execute the first, observe, plan again):")
     for a in result.actions:
         print(f"  {a.step + 1}. {action_text(result, a)}")
+    if move is not None:
+        holds = "".join(f", hold ({x:.1f}, {y:.1f}) mm" for x, y in move[0].holds_mm)
+        print(f"lookahead ({args.arms} arm{'s' if args.arms > 1 else ''}): "
+              f"{move_text(move[0])}{holds}, predicted cost {move[1]:g}")
     return 0

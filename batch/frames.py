@@ -20,7 +20,7 @@ import numpy as np
 from batch.goal import GoalSpec, load_goal
 from batch.inputs import Frame
 from batch.overlay import draw_overlay
-from batch.plans import action_text, arm_limited, limit_holds, move_text
+from batch.plans import action_text, lookahead_move, move_text
 from batch.robot import RobotConfig, load_robot
 from batch.sinks import (
     ACTIONS_SCHEMA,
@@ -48,9 +48,8 @@ from detection.pipeline import Detector
 from routing.encode import encode_path, validate_sequence
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
-from routing.lookahead import Move, choose_move
+from routing.lookahead import Move
 from routing.planner import plan
-from routing.predict import PhysicsPredictor
 
 #: The row key of a frame's traceback (not a report column: the run logs and drops it).
 TRACEBACK_KEY = "_traceback"
@@ -229,14 +228,10 @@ class FrameProcessor:
                    goal: Sequence | Encoding, board: BoardSpec) -> tuple[Move, float] | None:
         """Return the lookahead's next move for one arm and its predicted cost, or None
         (the paper planner, or nothing left to do)."""
-        if self.cfg.planner is not RunPlanner.LOOKAHEAD or result.done:
+        if self.cfg.planner is not RunPlanner.LOOKAHEAD:
             return None
         assert isinstance(goal, Encoding)  # checked in __init__: the goal has a path
-        model = PhysicsPredictor(board)
-        choice = choose_move(graph, result, current, goal, predict=arm_limited(model))
-        if choice is None:  # pragma: no cover - a plan that is not done has a move
-            return None
-        return limit_holds(choice.move), choice.predicted_cost
+        return lookahead_move(graph, result, current, goal, board)
 
     def _overlay(self, frame: Frame, det: FrameDetection, graph: RegionGraph,
                  goal: Any, result: Any, name: str, move: Move | None) -> None:

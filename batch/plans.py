@@ -10,12 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from data.board import XY
+from data.board import XY, BoardSpec
 from data.errors import InputError
 from data.types import Action, EditKind, Encoding, FloatArray, Plan, RegionGraph, Sequence
 from routing.encode import encode_path, parse_sequence, validate_sequence
-from routing.lookahead import Move
-from routing.predict import Predictor
+from routing.lookahead import Move, choose_move
+from routing.predict import PhysicsPredictor, Predictor
 
 
 def read_path_mm(obj: Any, where: str) -> np.ndarray:
@@ -123,3 +123,23 @@ def arm_limited(predict: Predictor, arms: int = 1) -> Predictor:
         return predict(path, limit_holds(move, arms))
 
     return limited
+
+
+def lookahead_move(graph: RegionGraph, result: Plan, current: Encoding, goal: Encoding,
+                   board: BoardSpec, arms: int = 1) -> tuple[Move, float] | None:
+    """Return the lookahead's next move for ``arms`` arms and its predicted cost (None when
+    the plan is done), predicted with the cable model (``PhysicsPredictor``)."""
+    if result.done:
+        return None
+    choice = choose_move(graph, result, current, goal,
+                         predict=arm_limited(PhysicsPredictor(board), arms))
+    if choice is None:  # pragma: no cover - a plan that is not done has a move
+        return None
+    return limit_holds(choice.move, arms), choice.predicted_cost
+
+
+def move_to_dict(move: Move, predicted_cost: float) -> dict[str, Any]:
+    """Return a planner move as a JSON-ready dict (points in board mm)."""
+    return {"kind": move.label, "pick_mm": _xy(move.pick_mm), "place_mm": _xy(move.place_mm),
+            "via_mm": [_xy(p) for p in move.via_mm], "holds_mm": [_xy(p) for p in move.holds_mm],
+            "predicted_cost": predicted_cost}

@@ -42,6 +42,28 @@ def test_plan_from_path_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert "pick (" in text
 
 
+def test_plan_lookahead_move_from_path_files(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    cur = tmp_path / "cur.json"
+    goal = tmp_path / "goal.json"
+    cur.write_text(json.dumps({"path_mm": [[-20, 190], [400, 190]]}))
+    goal.write_text(json.dumps({"path_mm": [[-20, 190], [190, 370], [400, 190]]}))
+    args = ["plan", "--board", "nist-atb3", "--current", str(cur), "--goal", str(goal),
+            "--planner", "lookahead", "--json"]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    move = out["lookahead"]
+    assert move["holds_mm"] == []  # one arm by default
+    assert move["predicted_cost"] < out["cost"]  # the model foresees progress
+    assert len(move["pick_mm"]) == 2
+    assert main(args[:-1]) == 0
+    assert "lookahead (1 arm): " in capsys.readouterr().out
+    # a sequence has no path to simulate
+    assert main(["plan", "--board", "nist-atb3", "--current", "-1 14 -1", "--goal", str(goal),
+                 "--planner", "lookahead"]) == 2
+    assert "--current" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     ("current", "message"),
     [("-1 9999 -1", "position 1"), ("-1 x -1", "'x'"), ("missing.json", "missing.json")],
