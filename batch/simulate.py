@@ -31,7 +31,7 @@ from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
-from routing.lookahead import Move, choose_move, lay_step, next_paper_move
+from routing.lookahead import Move, PlaceKey, choose_move, lay_step, next_paper_move
 from routing.planner import plan
 from routing.predict import GeometricPredictor, PhysicsPredictor, Predictor, oracle_predictor
 
@@ -194,7 +194,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
         predictor = arm_limited(predictor, exp.arms)
     failed: set[tuple[int, ...]] = set()
     # per sequence, the moves made from it that did not lower the cost (lookahead only)
-    tabu: dict[tuple[int, ...], set[tuple[str, int, int]]] = {}
+    tabu: dict[tuple[int, ...], set[PlaceKey]] = {}
     actions, success = 0, False
     prev: tuple[int, ...] | None = None
     prev_cost = math.inf
@@ -260,7 +260,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
 
 def _choose(planner: PlannerKind, graph: RegionGraph, result: Plan, current: Encoding,
             goal: Encoding, failed: set[tuple[int, ...]], predictor: Predictor,
-            tabu: set[tuple[str, int, int]],
+            tabu: set[PlaceKey],
             laying: bool) -> tuple[Move | None, float | None, int]:
     """Return (move, predicted remaining cost, candidates scored) for the planner."""
     if result.done:

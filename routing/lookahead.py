@@ -33,6 +33,7 @@ from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.levenshtein import align
 from routing.predict import Predictor, arc_lengths, predict_path, resample_path
+from routing.wrap import WRAP_COST, wrapped_tunnels
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -43,6 +44,8 @@ REACH_MARGIN = 1.05
 SAME_MOVE_MM = 5.0
 #: Place points (mm) that agree to this are one move in a revisited state (``place_key``).
 TABU_MM = 10.0
+#: A move's place key: its label, its number of holds and its place point to ``TABU_MM``.
+PlaceKey = tuple[str, int, int, int]
 
 
 @dataclass(frozen=True)
@@ -77,14 +80,18 @@ class Move:
         pts = [self.pick_mm, *self.via_mm, self.place_mm, *sorted(self.holds_mm)]
         return tuple(round(c / SAME_MOVE_MM) for p in pts for c in p)
 
-    def place_key(self) -> tuple[str, int, int]:
-        """Return the move's label and place rounded to ``TABU_MM``.
+    def place_key(self) -> PlaceKey:
+        """Return the move's label with its number of holds, and its place to ``TABU_MM``.
 
         The place comes from the goal, the pick from the cable: back in a state already seen
         (the same sequence, the cable lying a little differently), the same move has the
-        same place key.
+        same place key. The number of holds counts: with a hold and without are two moves
+        (seed 1 exp 190: a plan action without a hold pulled the cable's end out of its
+        region; with one, it made the edit); :func:`choose_move` offers a move remembered
+        with other holds again only when it is foreseen to change the sequence.
         """
-        return (self.label, round(self.place_mm[0] / TABU_MM), round(self.place_mm[1] / TABU_MM))
+        return (self.label, len(self.holds_mm), round(self.place_mm[0] / TABU_MM),
+                round(self.place_mm[1] / TABU_MM))
 
 
 def arc_position(path: FloatArray, xy: XY, cum: FloatArray | None = None) -> float:
@@ -217,7 +224,7 @@ def lay_moves(plan: Plan, current: Encoding, goal: Encoding) -> list[Move]:
 
 
 def lay_step(plan: Plan, current: Encoding, goal: Encoding,
-             tabu: Collection[tuple[str, int, int]] = ()) -> Move | None:
+             tabu: Collection[PlaceKey] = ()) -> Move | None:
     """Return the lay routine's next move, or None when every one is in ``tabu``.
 
     As a cable is routed by hand: first the trailing end is put at its goal end (label
@@ -456,7 +463,7 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
 def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
                 failed: Collection[tuple[int, ...]] = (), *,
                 predict: Predictor | None = None,
-                tabu: Collection[tuple[str, int, int]] = ()) -> Choice | None:
+                tabu: Collection[PlaceKey] = ()) -> Choice | None:
     """Return the move predicted to leave the lowest cost (None when done).
 
     Candidates: the paper's move (:func:`next_paper_move`) and :func:`candidate_moves`. The
@@ -466,8 +473,12 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     paper's move; but when the model predicts that it leaves the sequence as it is, the best
     move predicted to change the sequence without raising the cost (on a plateau the paper's
     move that changes nothing was repeated for several actions, model and world agreeing).
-    Moves already seen to change nothing are skipped, and so are the moves
-    whose ``place_key`` is in ``tabu``; a move predicted to reach the goal is taken at once.
+    Moves already seen to change nothing are skipped, and so are the moves whose
+    ``place_key`` is in ``tabu``; one in ``tabu`` with other holds counts only when it is
+    predicted to change the sequence (else a plateau repeats each hold variant of a move).
+    A move predicted to reach the goal is taken at once. A thread predicted to leave the
+    cable wrapped round a goal tunnel's component (``routing.wrap.wrapped_tunnels``) is
+    charged ``WRAP_COST``.
     At a plan cost of at most ``ANCHOR_COST``, each move is scored first with the cable held
     in the goal tunnels it runs through (:func:`anchored`), then as it is.
 
@@ -485,16 +496,19 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     if first is None:  # pragma: no cover - a plan that is not done has actions
         return None
     gpath, _ = _goal_path(plan, goal)
+    wraps_now = wrapped_tunnels(graph, current.sequence, goal.sequence)
     seen: set[tuple[int, ...]] = set(failed)
     cands = [m for m in [first, *candidate_moves(graph, plan, current, goal)]
              if m.place_key() not in tabu]
     anchors = tunnel_anchors(graph, current, goal) if plan.cost <= ANCHOR_COST else ()
     if anchors:  # each move also with a goal tunnel held, that one first (ties, fallback)
         cands = [v for m in cands for v in (anchored(m, anchors, current), m) if v is not None]
-    fallback = cands[0] if cands else first
-    best = Choice(fallback, plan.cost, 0)
+    # the moves tried here before with other holds: again only if foreseen to change the state
+    tried = {_unheld(t) for t in tabu}
+    retried = {m.key() for m in cands if _unheld(m.place_key()) in tried}
+    changes: dict[tuple[int, ...], bool] = {}  # per move key: predicted to change the sequence
+    best = Choice(cands[0] if cands else first, plan.cost, 0)
     best_score = math.inf
-    stalls = False  # the fallback is predicted to leave the sequence as it is
     moving: Choice | None = None  # the best move predicted to change the sequence
     moving_score = math.inf
     n = 0
@@ -506,22 +520,35 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         n += 1
         out = model(current.path_mm, m)
         enc = encode_path(graph, out)
-        raw, _, _ = align(enc.sequence, goal.sequence, tunnel_min=graph.n_regions)
-        score = float(raw) + SHAPE_WEIGHT * min(shape_distance(out, gpath),
-                                                shape_distance(out[::-1], gpath))
+        cost, _, _ = align(enc.sequence, goal.sequence, tunnel_min=graph.n_regions)
+        raw = float(cost)
+        if m.label == "thread" and wrapped_tunnels(graph, enc.sequence, goal.sequence) > wraps_now:
+            raw += WRAP_COST  # a trap the edit count does not see: judged as a failed thread
+        score = raw + SHAPE_WEIGHT * min(shape_distance(out, gpath),
+                                         shape_distance(out[::-1], gpath))
         same = enc.sequence in (current.sequence, current.sequence[::-1])
-        stalls = stalls or (same and m is fallback)
+        changes[k] = not same
+        if same and k in retried:
+            continue
         if score < best_score:
-            best, best_score = Choice(m, float(raw), 0), score
+            best, best_score = Choice(m, raw, 0), score
         if not same and raw <= plan.cost and score < moving_score:
-            moving, moving_score = Choice(m, float(raw), 0), score
+            moving, moving_score = Choice(m, raw, 0), score
         if raw == 0:
             break
     if best.predicted_cost >= plan.cost:  # nothing is predicted to help: the paper's move,
         # unless it is foreseen to change nothing: a sure wasted action against a move that
         # at least changes the state at no predicted cost
+        fallback = next((m for m in cands if m.key() not in retried or changes.get(m.key())),
+                        cands[0] if cands else first)
+        stalls = changes.get(fallback.key()) is False
         best = moving if stalls and moving is not None else Choice(fallback, plan.cost, 0)
     return Choice(best.move, best.predicted_cost, n)
+
+
+def _unheld(key: PlaceKey) -> tuple[str, int, int]:
+    """Return a ``Move.place_key`` without its number of holds."""
+    return (key[0], key[2], key[3])
 
 
 #: At or below this plan cost, every move is offered also with the cable held inside the goal

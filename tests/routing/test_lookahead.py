@@ -14,6 +14,7 @@ from routing.graph import build_graph
 from routing.lookahead import (
     THREAD_LEADS_MM,
     Move,
+    PlaceKey,
     anchored,
     arc_position,
     choose_move,
@@ -329,7 +330,7 @@ def test_the_lay_routine_puts_an_end_in_place_then_lays() -> None:
     assert plan(g, encode_path(g, sim.path_mm()), goal).done
     cur = encode_path(g, _line(40.0, 110.0, 110.0 + length))
     p = plan(g, cur, goal)
-    tabu: set[tuple[str, int, int]] = set()
+    tabu: set[PlaceKey] = set()
     while (m := lay_step(p, cur, goal, tabu)) is not None:  # every move seen to fail
         assert m.place_key() not in tabu
         tabu.add(m.place_key())
