@@ -59,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
     if args.planner == "lookahead":
         assert isinstance(current, Encoding)
         assert isinstance(goal, Encoding)
-        move = lookahead_move(graph, result, current, goal, board, args.arms)
+        move = lookahead_move(graph, result, current, goal, board, args.arms,
+                              bidirectional=not args.one_way)
     if args.json:
         out = {"board": board.name, **plan_to_dict(result)}
         if args.planner == "lookahead":

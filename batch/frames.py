@@ -231,7 +231,8 @@ class FrameProcessor:
         if self.cfg.planner is not RunPlanner.LOOKAHEAD:
             return None
         assert isinstance(goal, Encoding)  # checked in __init__: the goal has a path
-        return lookahead_move(graph, result, current, goal, board)
+        return lookahead_move(graph, result, current, goal, board,
+                              bidirectional=self.goal.bidirectional)
 
     def _overlay(self, frame: Frame, det: FrameDetection, graph: RegionGraph,
                  goal: Any, result: Any, name: str, move: Move | None) -> None:

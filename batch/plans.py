@@ -126,12 +126,16 @@ def arm_limited(predict: Predictor, arms: int = 1) -> Predictor:
 
 
 def lookahead_move(graph: RegionGraph, result: Plan, current: Encoding, goal: Encoding,
-                   board: BoardSpec, arms: int = 1) -> tuple[Move, float] | None:
+                   board: BoardSpec, arms: int = 1, *,
+                   bidirectional: bool = True) -> tuple[Move, float] | None:
     """Return the lookahead's next move for ``arms`` arms and its predicted cost (None when
-    the plan is done), predicted with the cable model (``PhysicsPredictor``)."""
+    the plan is done), predicted with the cable model (``PhysicsPredictor``).
+
+    ``bidirectional`` must be the plan's: a cable with a head and a tail matches the goal one
+    way only."""
     if result.done:
         return None
-    choice = choose_move(graph, result, current, goal,
+    choice = choose_move(graph, result, current, goal, bidirectional=bidirectional,
                          predict=arm_limited(PhysicsPredictor(board), arms))
     if choice is None:  # pragma: no cover - a plan that is not done has a move
         return None

@@ -463,7 +463,7 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
 def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
                 failed: Collection[tuple[int, ...]] = (), *,
                 predict: Predictor | None = None,
-                tabu: Collection[PlaceKey] = ()) -> Choice | None:
+                tabu: Collection[PlaceKey] = (), bidirectional: bool = True) -> Choice | None:
     """Return the move predicted to leave the lowest cost (None when done).
 
     Candidates: the paper's move (:func:`next_paper_move`) and :func:`candidate_moves`. The
@@ -488,6 +488,8 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         tabu: place keys of moves that were executed from this same sequence before and did
             not lower the cost: experience overrules the model (a model that is wrong about
             a move in a state is wrong about it again, and the loop would cycle).
+        bidirectional: a cable without head and tail (as the plan): a predicted cable
+            also matches the reversed goal.
     """
     if plan.done:
         return None
@@ -520,12 +522,15 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         n += 1
         out = model(current.path_mm, m)
         enc = encode_path(graph, out)
-        cost, _, _ = align(enc.sequence, goal.sequence, tunnel_min=graph.n_regions)
+        cost, _, _ = align(enc.sequence, goal.sequence, tunnel_min=graph.n_regions,
+                           bidirectional=bidirectional)
         raw = float(cost)
         if m.label == "thread" and wrapped_tunnels(graph, enc.sequence, goal.sequence) > wraps_now:
             raw += WRAP_COST  # a trap the edit count does not see: judged as a failed thread
-        score = raw + SHAPE_WEIGHT * min(shape_distance(out, gpath),
-                                         shape_distance(out[::-1], gpath))
+        shape = shape_distance(out, gpath)
+        if bidirectional:
+            shape = min(shape, shape_distance(out[::-1], gpath))
+        score = raw + SHAPE_WEIGHT * shape
         same = enc.sequence in (current.sequence, current.sequence[::-1])
         changes[k] = not same
         if same and k in retried:

@@ -111,6 +111,22 @@ def test_lookahead_picks_a_move_predicted_to_reach_the_goal() -> None:
     assert choice.predicted_cost < plan(g, cur, goal).cost
 
 
+def test_one_way_lookahead_does_not_take_the_reversed_goal_for_the_goal() -> None:
+    # A cable with a head and a tail lying along the goal the wrong way round: matched
+    # both ways it is done; one way, every move's prediction is judged against the goal as
+    # it is, so none is predicted to reach it by leaving the cable where it lies.
+    g = _graph(70.0, 130.0)
+    goal = encode_path(g, np.array([[20.0, 100.0], [100.0, 100.0], [180.0, 40.0]]))
+    cur = encode_path(g, np.array([[180.0, 40.0], [100.0, 100.0], [20.0, 100.0]]))
+    assert plan(g, cur, goal).done
+    p = plan(g, cur, goal, bidirectional=False)
+    assert p.cost > 0
+    choice = choose_move(g, p, cur, goal, bidirectional=False)
+    assert choice is not None
+    predicted = encode_path(g, predict_path(cur.path_mm, choice.move))
+    assert choice.predicted_cost == plan(g, predicted, goal, bidirectional=False).cost
+
+
 def test_lookahead_is_done_when_matched() -> None:
     g = _graph()
     cur = encode_path(g, _line(60.0))
