@@ -95,6 +95,9 @@ class TraceParams:
             acute crossing leaves its wedges joining the arms in V pairs round the hole,
             with no end at the gap; a tight loop's legs come back together and it stays
             whole.
+        kiss_waist: in a region of two 3-way junctions whose band never narrows to
+            what two cables crossing at its angle would (``crossings.KISS_EXCESS``), the
+            two cables touch side by side: the pairing that crosses over costs more.
     """
 
     max_gap_px: float = 40.0
@@ -119,6 +122,7 @@ class TraceParams:
     skeleton_routes: bool = True
     gap_over_mask: bool = True
     v_split: bool = True
+    kiss_waist: bool = True
 
 
 #: The tracing of colour-threshold masks of photos (the board pipeline, ``trace_image``):
@@ -132,11 +136,12 @@ class TraceParams:
 #: (``loop_turn``) and the skeleton routes each lost a scene of 100 there (seed 7, 80 -> 79 %):
 #: photos keep the cap of 0.4 and the cubic connectors. Gaps counted over the background
 #: only (``gap_over_mask``) and the V split (``v_split``) were measured on masks alone:
-#: photos keep the whole chord and their Vs.
+#: photos keep the whole chord and their Vs; so was the kiss test (``kiss_waist``), off there.
 PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
                           cubic_pairing=False, eye_factor=2.0, mask_pairing=False,
                           shared_chains=False, loop_turn=MAX_CURVE_TURN,
-                          skeleton_routes=False, gap_over_mask=False, v_split=False)
+                          skeleton_routes=False, gap_over_mask=False, v_split=False,
+                          kiss_waist=False)
 
 
 def trace_mask(
@@ -211,7 +216,7 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[Strand]:
     res = resolve(g, trim_factor=p.trim_factor, fit_factor=p.fit_factor,
                   merge_factor=p.merge_factor, default_hw=default_hw, cubic=p.cubic_pairing,
                   mask_pairing=p.mask_pairing, chains=p.shared_chains, loop_turn=p.loop_turn,
-                  routes=p.skeleton_routes)
+                  routes=p.skeleton_routes, kisses=p.kiss_waist)
     open_rings(res, cubic=p.cubic_pairing)
     geoms, link, conf_at = res.geoms, res.link, res.conf
 

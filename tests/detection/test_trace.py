@@ -812,3 +812,15 @@ def test_path_bending_of_an_arc_matches_the_cubic() -> None:
         arc = radius * np.stack([np.cos(th), np.sin(th)], axis=1)
         cubic = turn_cost(arc[0], np.array([0.0, 1.0]), arc[-1], np.array([-1.0, 0.0]))
         assert path_bending(arc, 3.0) == pytest.approx(cubic, rel=0.15)
+
+
+@pytest.mark.parametrize("bow", [30.0, 60.0])
+def test_two_thick_cables_kissing_side_by_side_are_not_crossed(bow: float) -> None:
+    # Two 24 px cables bow towards each other and overlap by 0.4 widths at the middle: a
+    # band that never narrows to one width, where two cables crossing at its shallow angle
+    # would. Both pairings bend about as little; the crossing one was taken (both swapped).
+    width = 24
+    sep = 2.0 * bow + 0.4 * width  # the centres' distance at the ends
+    a = line(60, 240 - sep / 2, 580, 240 - sep / 2, bow=bow)
+    b = line(60, 240 + sep / 2, 580, 240 + sep / 2, bow=-bow)
+    assert_one_each(trace_mask(render([a, b], width)), [a, b], width / 2)
