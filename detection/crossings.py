@@ -43,7 +43,6 @@ import numpy.typing as npt
 
 from detection.bending import (
     MAX_CURVE_TURN,
-    angle,
     arclen,
     fit_direction,
     off_mask,
@@ -52,6 +51,7 @@ from detection.bending import (
     turn_cost,
     width_cost,
 )
+from detection.kisses import KISS_COST, kiss_pairs
 from detection.lanes import Arm, ArmGeom, Lane, arm_dir, assign_lanes, shared_edges, through
 from detection.skeleton import END, JUNCTION, SkeletonGraph, edge_halfwidth, oriented
 
@@ -81,18 +81,6 @@ ROUTE_WIDTH_RATIO = 1.3
 #: Regions with more arms than this are paired greedily instead of exactly.
 MAX_EXACT_ARMS = 10
 
-#: Two cables that touch side by side (a kiss) make a band that never narrows to one cable's
-#: width, where two crossing at the same angle t would, to 1 / cos(t / 2) of it: a band whose
-#: narrowest half width passes that by this share of the arms' is a kiss (``_kiss_pairs``).
-KISS_EXCESS = 0.3
-
-#: ... when the pairing that crosses over would cross at less than this angle (deg): cables
-#: touch side by side only where they run nearly along each other, and a wider crossing's
-#: band is widened by a blob filled in at the crossing (a wider X is no kiss).
-KISS_MAX_DEG = 45.0
-
-#: The cost (rad^2) of each pair that crosses over in a kiss.
-KISS_COST = 0.5
 
 
 @dataclass
@@ -338,7 +326,7 @@ def _pair(arms: list[Lane], geoms: dict[Arm, ArmGeom], double: set[int],
     """Pair arms by least total bending plus width cost; return the pairs and a confidence.
 
     ``dt``, ``routes``, ``loop_turn``: as in ``pair_costs``. ``crossover``: the arm pairs
-    that would cross over in a kiss (``_kiss_pairs``); each costs ``KISS_COST`` more.
+    that would cross over in a kiss (``kisses.kiss_pairs``); each costs ``KISS_COST`` more.
     """
     k = len(arms)
     forbid = set()
@@ -417,45 +405,6 @@ def _routes(g: SkeletonGraph, arms: list[Arm], geoms: dict[Arm, ArmGeom], member
             if float(np.median(g.halfwidth_along(route))) <= ROUTE_WIDTH_RATIO * hw:
                 out[(a, b)], out[(b, a)] = route, route[::-1]
     return out
-
-
-def _kiss_pairs(g: SkeletonGraph, region: list[int], arms: list[Arm],
-                geoms: dict[Arm, ArmGeom], internal: set[int]) -> set[frozenset[Arm]]:
-    """Return the arm pairs that cross over, when a region is two cables touching (a kiss).
-
-    The region must be two 3-way junctions joined by one inner edge, each with an arm on
-    either side of it. Two cables crossing at an angle t there pass each other where the band
-    is 1 / cos(t / 2) times a cable's half width (t from the chords of the pairing that
-    crosses over, below ``KISS_MAX_DEG``); two that touch side by side never narrow to that.
-    When the inner edge's narrowest half width passes it by ``KISS_EXCESS`` of the arms' half
-    width, the two pairs that cross from one side to the other are returned. Empty otherwise.
-    """
-    if len(region) != 2 or len(arms) != 4:
-        return set()
-    u, v = region
-    inner = [e for i, e in g.edges.items() if i in internal and {e.u, e.v} == {u, v}]
-    ends = [g.edges[a[0]].end_node(a[1]) for a in arms]
-    if len(inner) != 1 or sorted(ends) != sorted([u, u, v, v]):
-        return set()
-    axis = g.nodes[v].rc - g.nodes[u].rc
-    side = {}
-    for a, n in zip(arms, ends, strict=True):
-        off = geoms[a].anchor - g.nodes[n].rc
-        side[a] = axis[0] * off[1] - axis[1] * off[0] > 0.0
-    if any(sum(side[a] for a, n in zip(arms, ends, strict=True) if n == j) != 1 for j in (u, v)):
-        return set()
-    over = [(a, b) for a, b in itertools.combinations(arms, 2)
-            if g.edges[a[0]].end_node(a[1]) != g.edges[b[0]].end_node(b[1]) and side[a] != side[b]]
-    chords = [geoms[b].anchor - geoms[a].anchor for a, b in over]
-    t = angle(chords[0], chords[1])
-    t = min(t, np.pi - t)
-    if t >= np.deg2rad(KISS_MAX_DEG):
-        return set()
-    hw = float(np.median([geoms[a].halfwidth for a in arms]))
-    waist = float(g.halfwidth_along(inner[0].rc).min()) / max(hw, 1e-9)
-    if waist - 1.0 / np.cos(t / 2.0) <= KISS_EXCESS:
-        return set()
-    return {frozenset(p) for p in over}
 
 
 def _greedy(arms: list[Lane], cost: FloatArray, forbid: set[frozenset[int]]) -> list[
@@ -586,7 +535,8 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
     ``loop_turn``: the curvature cap of a loop's arms (``pair_costs``);
     ``routes``: a pairing may follow the region's skeleton (``_routes``), kept in
     ``Resolution.routes`` where it does;
-    ``kisses``: in two cables touching side by side, crossing over costs more (``_kiss_pairs``).
+    ``kisses``: in two cables touching side by side, crossing over costs more
+    (``kisses.kiss_pairs``).
 
     The edges inside regions (and end branches wholly inside one) are removed from ``g``.
     """
@@ -629,7 +579,7 @@ def resolve(g: SkeletonGraph, *, trim_factor: float, fit_factor: float, merge_fa
         bends = {ab: path_bending(r, 0.5 * (res.geoms[ab[0]].halfwidth
                                             + res.geoms[ab[1]].halfwidth))
                  for ab, r in ways.items()}
-        over = _kiss_pairs(g, region, [a[:2] for a in kept], res.geoms,
+        over = kiss_pairs(g, region, [a[:2] for a in kept], res.geoms,
                            internal) if kisses and not double & {a[0] for a in kept} else set()
         pairs, conf = _pair(kept, res.geoms, double, cubic, dt, bends, loop_turn, over)
         assigned = assign_lanes(pairs, res.geoms, double, chains)

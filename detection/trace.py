@@ -96,7 +96,7 @@ class TraceParams:
             with no end at the gap; a tight loop's legs come back together and it stays
             whole.
         kiss_waist: in a region of two 3-way junctions whose band never narrows to
-            what two cables crossing at its angle would (``crossings.KISS_EXCESS``), the
+            what two cables crossing at its angle would (``kisses.KISS_EXCESS``), the
             two cables touch side by side: the pairing that crosses over costs more.
     """
 
