@@ -136,12 +136,12 @@ class TraceParams:
 #: (``loop_turn``) and the skeleton routes each lost a scene of 100 there (seed 7, 80 -> 79 %):
 #: photos keep the cap of 0.4 and the cubic connectors. Gaps counted over the background
 #: only (``gap_over_mask``) and the V split (``v_split``) were measured on masks alone:
-#: photos keep the whole chord and their Vs; so was the kiss test (``kiss_waist``), off there.
+#: photos keep the whole chord and their Vs. The kiss test (``kiss_waist``) left the board
+#: benchmark's 300 scenes of seeds 2026 and 7 as they were: photos of touching cables use it.
 PHOTO_MASKS = TraceParams(hole_factor=1.5, smooth_factor=0.35, tip_inset_px=0,
                           cubic_pairing=False, eye_factor=2.0, mask_pairing=False,
                           shared_chains=False, loop_turn=MAX_CURVE_TURN,
-                          skeleton_routes=False, gap_over_mask=False, v_split=False,
-                          kiss_waist=False)
+                          skeleton_routes=False, gap_over_mask=False, v_split=False)
 
 
 def trace_mask(
