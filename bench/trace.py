@@ -12,7 +12,7 @@ within max(3, width / 2) of the path and 97 % of the path within that of the cab
 per group (1 cable, 2-3, 4-5), per bucket of the crossing angle between two cables (a crossing
 is right when both its cables are), with the median and 90th-percentile ms per mask.
 
-    python bench/trace.py [--n 40] [--seed 0] [--sizes 640x480,1280x720] [--clean]
+    python bench/trace.py [--n 40] [--seed 0] [--sizes 640x480,1280x720] [--clean | --photo]
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 trace_mask = importlib.import_module("detection.trace").trace_mask
+trace_image = importlib.import_module("detection.photo").trace_image
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -193,6 +194,41 @@ def make_scene(rng: np.random.Generator, w: int, h: int, k: int,
     return Scene(drawn if damage else mask, cables, widths, cross)
 
 
+#: Cable colours of ``--photo`` (BGR, the name the tracer is given) and table colours.
+PHOTO_CABLES = (((40, 40, 200), "red"), ((200, 90, 30), "blue"), ((40, 150, 40), "green"),
+                ((30, 170, 230), "yellow"), ((150, 50, 140), "purple"))
+PHOTO_TABLES = ((150, 150, 150), (95, 125, 160), (200, 200, 195), (60, 60, 65))
+
+
+def photo_of(sc: Scene, rng: np.random.Generator) -> tuple[npt.NDArray[np.uint8], str]:
+    """Render a scene's cables, all of one colour, as a photo on a table; return it and the
+    colour's name.
+
+    Each cable in turn over the ones before (a crossing hides the lower cable), shaded
+    (a dark rim, a highlight along the top), the table lit unevenly, blurred, noisy, JPEG.
+    """
+    h, w = sc.mask.shape
+    bgr, name = PHOTO_CABLES[int(rng.integers(len(PHOTO_CABLES)))]
+    table = np.array(PHOTO_TABLES[int(rng.integers(len(PHOTO_TABLES)))], np.float64)
+    light = 0.8 + 0.4 * np.linspace(0.0, 1.0, w)[None, :] * rng.uniform(0.3, 1.0)
+    img = (table[None, None, :] * light[..., None]).repeat(h, axis=0)
+    dark = tuple(0.45 * c for c in bgr)
+    lit = tuple(min(255.0, 1.35 * c + 40) for c in bgr)
+    for c, cw in zip(sc.cables, sc.widths, strict=True):
+        pts = [np.round(c).astype(np.int32)]
+        cv2.polylines(img, pts, False, dark, round(cw), cv2.LINE_AA)
+        cv2.polylines(img, pts, False, bgr, max(1, round(0.8 * cw)), cv2.LINE_AA)
+        top = [np.round(c - [0.0, 0.2 * cw]).astype(np.int32)]
+        cv2.polylines(img, top, False, lit, max(1, round(0.2 * cw)), cv2.LINE_AA)
+    img = cv2.GaussianBlur(img, (0, 0), 0.8) + rng.normal(0, 4, img.shape)
+    ok, jpg = cv2.imencode(".jpg", np.clip(img, 0, 255).astype(np.uint8),
+                           [cv2.IMWRITE_JPEG_QUALITY, 85])
+    assert ok
+    out = cv2.imdecode(jpg, cv2.IMREAD_COLOR)
+    assert out is not None
+    return out.astype(np.uint8), name
+
+
 def covered(curve: FloatArray, path: FloatArray, tol: float) -> bool:
     there = np.mean(cKDTree(curve).query(path)[0] <= tol)
     back = np.mean(cKDTree(path).query(curve)[0] <= tol)
@@ -206,6 +242,9 @@ def main() -> None:
     ap.add_argument("--sizes", default="640x480,1280x720")
     ap.add_argument("--clean", action="store_true",
                     help="the same cables in undamaged masks (their union alone)")
+    ap.add_argument("--photo", action="store_true",
+                    help="the same cables rendered as photos, all of one colour, traced "
+                         "from the photo with that colour's name (detection.photo)")
     args = ap.parse_args()
     trace_mask(np.pad(np.ones((5, 40), np.uint8), 10))  # warm-up (imports, caches)
     out: dict[str, object] = {}
@@ -220,8 +259,10 @@ def main() -> None:
             right = total = 0
             for _ in range(args.n):
                 sc = make_scene(rng, w, h, int(rng.integers(k0, k1 + 1)), not args.clean)
+                if args.photo:
+                    img, colour = photo_of(sc, np.random.default_rng([args.seed, len(times)]))
                 t0 = time.perf_counter()
-                paths = trace_mask(sc.mask)
+                paths = trace_image(img, colour) if args.photo else trace_mask(sc.mask)
                 times.append((time.perf_counter() - t0) * 1e3)
                 ok = [any(covered(c, p.points_px, max(3.0, cw / 2)) for p in paths)
                       for c, cw in zip(sc.cables, sc.widths, strict=True)]
