@@ -37,6 +37,10 @@ from detection.trace import PHOTO_MASKS, trace_mask
 #: took 4-6 s), unless its cables would be thinner than this there (pixels; thinner ones
 #: were lost): then at the size where they are this wide, at most the photo's own.
 THIN_PX = 6.0
+#: The widest cable ``trace_image`` takes, as a share of the photo's smaller side (the board
+#: pipeline's 0.08 is for a cable on a board in view; a photo of cables alone may be a
+#: close-up: on bench/trace.py --photo, 640x480 seeds 0-4, 0.08 -> 0.12: 648 -> 738 of 1,602).
+MAX_WIDTH_FRAC = 0.12
 #: ``trace_image`` with ``auto`` traces every colour class whose cable-like pixels come to
 #: this share of the best one's (several cables of different colours in one photo).
 AUTO_SHARE = 0.25
@@ -96,7 +100,7 @@ def trace_large_mask(mask: BoolArray) -> list[Centreline]:
 def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
     """Return the cables traced in a photo, and their mean width (pixels: area / length)."""
     if parse_color(color) is not None:
-        mask = segment_cable(img, color, max_cables=None)
+        mask = segment_cable(img, color, max_cables=None, max_width_frac=MAX_WIDTH_FRAC)
         masks = [] if isinstance(mask, Failure) else [mask]
     else:
         masks = _auto_masks(img)
@@ -116,7 +120,7 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
     img = bgr_image(img)
     hgt, wid = img.shape[:2]
     min_area = max(15, int(2e-5 * hgt * wid))
-    min_len, max_width = 0.1 * min(hgt, wid), 0.08 * min(hgt, wid)
+    min_len, max_width = 0.1 * min(hgt, wid), MAX_WIDTH_FRAC * min(hgt, wid)
     hsv = hsv_image(img)
     allowed = np.ones((hgt, wid), np.uint8)
     cands = colour_candidates(hsv, allowed, None, min_area, min_len, 6.0, max_width, None)

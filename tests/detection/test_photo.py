@@ -162,3 +162,15 @@ def test_fill_slits_keeps_a_loops_eye_and_the_table_between_two_cables() -> None
         assert holes  # (and the drawing's pinholes, which are filled)
         filled = fill_slits(mask > 0)
         assert not any(filled[labels == k].any() for k in holes)
+
+
+def test_trace_image_takes_a_close_up_of_a_thick_cable() -> None:
+    # 44 px wide in a 640x480 photo (9 % of its smaller side): a close-up, not a blob.
+    img = _table((150, 150, 150))
+    c = np.stack([40 + 560 * T, 240 + 60 * np.sin(2 * np.pi * T)], axis=1)
+    draw(img, c, BLUE, width=44)
+    for colour in ("blue", "auto"):
+        paths = [p.points_px for p in trace_image(img, colour)]
+        assert len(paths) == 1, colour
+        d, _ = cKDTree(c).query(paths[0])
+        assert float(d.mean()) < 3.0, colour
