@@ -12,7 +12,7 @@ import math
 import multiprocessing
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -217,7 +217,8 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
             tabu.setdefault(prev, set()).add(last.place_key())
         laying = laying and (last is None or last.label != "lay")
         move, predicted, n_cand = _choose(exp.planner, graph, result, current, goal, failed,
-                                          predictor, tabu.get(current.sequence, set()), laying)
+                                          predictor, tabu.get(current.sequence, set()), laying,
+                                          stuck=tabu.keys())
         cpu_ns = time.thread_time_ns() - t_cpu  # the CPU interval inside the wall one
         routing_ms.append((time.perf_counter_ns() - t) / 1e6)
         routing_cpu_ms.append(cpu_ns / 1e6)
@@ -261,7 +262,8 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
 def _choose(planner: PlannerKind, graph: RegionGraph, result: Plan, current: Encoding,
             goal: Encoding, failed: set[tuple[int, ...]], predictor: Predictor,
             tabu: set[PlaceKey],
-            laying: bool) -> tuple[Move | None, float | None, int]:
+            laying: bool, stuck: Collection[tuple[int, ...]] = ()
+            ) -> tuple[Move | None, float | None, int]:
     """Return (move, predicted remaining cost, candidates scored) for the planner."""
     if result.done:
         return None, None, 0
@@ -272,7 +274,8 @@ def _choose(planner: PlannerKind, graph: RegionGraph, result: Plan, current: Enc
         # then the paper's moves
         move = lay_step(result, current, goal, tabu) if laying else None
         return (move or next_paper_move(result, current, failed)), None, 1
-    choice = choose_move(graph, result, current, goal, failed, predict=predictor, tabu=tabu)
+    choice = choose_move(graph, result, current, goal, failed, predict=predictor, tabu=tabu,
+                         stuck=stuck)
     if choice is None:
         return None, None, 0
     return choice.move, choice.predicted_cost, choice.candidates

@@ -20,6 +20,7 @@ the lay routine without a model (an end put in place, then a lay).
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Collection, Iterator
@@ -27,8 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+import shapely
 
-from data.board import XY
+from data.board import XY, BoardSpec, shape_geometry
 from data.types import Encoding, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.levenshtein import align
@@ -460,10 +462,16 @@ def candidate_moves(graph: RegionGraph, plan: Plan, current: Encoding,
     return cands
 
 
+#: Added to the score of a move predicted to lead back to a sequence in ``stuck``: less than
+#: one edit, so it only breaks ties.
+STUCK_PENALTY = 0.5
+
+
 def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
                 failed: Collection[tuple[int, ...]] = (), *,
                 predict: Predictor | None = None,
-                tabu: Collection[PlaceKey] = (), bidirectional: bool = True) -> Choice | None:
+                tabu: Collection[PlaceKey] = (), stuck: Collection[tuple[int, ...]] = (),
+                bidirectional: bool = True) -> Choice | None:
     """Return the move predicted to leave the lowest cost (None when done).
 
     Candidates: the paper's move (:func:`next_paper_move`) and :func:`candidate_moves`. The
@@ -476,9 +484,12 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
     Moves already seen to change nothing are skipped, and so are the moves whose
     ``place_key`` is in ``tabu``; one in ``tabu`` with other holds counts only when it is
     predicted to change the sequence (else a plateau repeats each hold variant of a move).
-    A move predicted to reach the goal is taken at once. A thread predicted to leave the
-    cable wrapped round a goal tunnel's component (``routing.wrap.wrapped_tunnels``) is
-    charged ``WRAP_COST``.
+    A move predicted to reach the goal is taken at once, unless it is a straight drag across
+    a component (:func:`drags_across`): then the first other move predicted to reach it, if
+    any (seed 1 exp 189: an end drag that clips bridge B01's corner pulled the cable out of
+    the bridge in the world, cost 3 -> 18, with or without holds; from two copies of the
+    state moved 0.3 mm it finished). A thread predicted to leave the cable wrapped round a
+    goal tunnel's component (``routing.wrap.wrapped_tunnels``) is charged ``WRAP_COST``.
     At a plan cost of at most ``ANCHOR_COST``, each move is scored first with the cable held
     in the goal tunnels it runs through (:func:`anchored`), then as it is.
 
@@ -488,6 +499,11 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         tabu: place keys of moves that were executed from this same sequence before and did
             not lower the cost: experience overrules the model (a model that is wrong about
             a move in a state is wrong about it again, and the loop would cycle).
+        stuck: sequences from which a move was executed before and did not lower the cost:
+            a move predicted to lead back to one loses a tie (``STUCK_PENALTY``) to a move
+            predicted to reach a new state at the same cost (seed 1 exp 190: an insert in the
+            middle pulled the end out of its region, and putting the end back first led to
+            the same insert failing again).
         bidirectional: a cable without head and tail (as the plan): a predicted cable
             also matches the reversed goal.
     """
@@ -531,6 +547,8 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         if bidirectional:
             shape = min(shape, shape_distance(out[::-1], gpath))
         score = raw + SHAPE_WEIGHT * shape
+        if enc.sequence in stuck or enc.sequence[::-1] in stuck:
+            score += STUCK_PENALTY
         same = enc.sequence in (current.sequence, current.sequence[::-1])
         changes[k] = not same
         if same and k in retried:
@@ -539,7 +557,10 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
             best, best_score = Choice(m, raw, 0), score
         if not same and raw <= plan.cost and score < moving_score:
             moving, moving_score = Choice(m, raw, 0), score
-        if raw == 0:
+        # a straight drag across a component may reach the goal in the model while the
+        # world's trailing cable catches on the component: then look on for a clean move
+        if raw == 0 and not drags_across(graph.board, m):
+            best = Choice(m, raw, 0)
             break
     if best.predicted_cost >= plan.cost:  # nothing is predicted to help: the paper's move,
         # unless it is foreseen to change nothing: a sure wasted action against a move that
@@ -549,6 +570,24 @@ def choose_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encodin
         stalls = changes.get(fallback.key()) is False
         best = moving if stalls and moving is not None else Choice(fallback, plan.cost, 0)
     return Choice(best.move, best.predicted_cost, n)
+
+
+def drags_across(board: BoardSpec, move: Move) -> bool:
+    """Return whether ``move`` is a straight carry (no via points) across a component.
+
+    The lifted part passes over the component, the cable dragged behind meets it and slides
+    to one side or the other: which one, the model cannot tell.
+    """
+    if move.via_mm:
+        return False
+    line = shapely.LineString([move.pick_mm, move.place_mm])
+    return any(line.intersects(g) for g in _component_shapes(board))
+
+
+@functools.cache
+def _component_shapes(board: BoardSpec) -> tuple[shapely.Geometry, ...]:
+    """Return the board's component polygons (cached per board)."""
+    return tuple(shape_geometry(c.shape) for c in board.components)
 
 
 def _unheld(key: PlaceKey) -> tuple[str, int, int]:
