@@ -33,7 +33,13 @@ from routing.graph import build_graph
 from routing.levenshtein import warm_up
 from routing.lookahead import Move, PlaceKey, choose_move, lay_step, next_paper_move
 from routing.planner import plan
-from routing.predict import GeometricPredictor, PhysicsPredictor, Predictor, oracle_predictor
+from routing.predict import (
+    GeometricPredictor,
+    PhysicsPredictor,
+    Predictor,
+    execute,
+    oracle_predictor,
+)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -230,8 +236,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
         move = limit_holds(move, exp.arms)
         if keep_frames:
             res.frames.append((current.path_mm.copy(), move))
-        rec = sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm),
-                             via_mm=list(move.via_mm))
+        rec = execute(sim, move)
         res.steps.append({
             "experiment": exp.index, "planner": exp.planner.value, "step": actions,
             "sequence": _text(current.sequence), "cost": result.cost, "edits": len(result.edits),

@@ -25,7 +25,7 @@ import shapely
 from data.board import BoardSpec, Circle, Rect, shape_geometry, shape_outline
 from data.sim import CableSim
 from data.sim_geometry import tunnel_geometry
-from data.sim_types import SimParams
+from data.sim_types import ActionRecord, SimParams
 
 if TYPE_CHECKING:
     from routing.lookahead import Move
@@ -153,9 +153,15 @@ class PhysicsPredictor:
             self._laid = (key, clear_of(path, self.solids, self.clearance_mm))
         laid = self._laid[1]
         sim = CableSim(self.board, laid, segment_mm=self.segment_mm, params=self.params)
-        sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm),
-                       via_mm=list(move.via_mm))
+        execute(sim, move)
         return sim.path_mm()
+
+
+def execute(sim: CableSim, move: Move) -> ActionRecord:
+    """Carry out ``move`` in ``sim`` (its pick, way points, place and holds); return the
+    simulator's record of it."""
+    return sim.pick_place(move.pick_mm, move.place_mm, fixed_mm=list(move.holds_mm),
+                          via_mm=list(move.via_mm))
 
 
 def clear_of(path: FloatArray, solids: shapely.STRtree, clearance_mm: float) -> FloatArray:

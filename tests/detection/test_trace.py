@@ -184,6 +184,15 @@ def test_separate_cables_are_not_bridged() -> None:
     assert_one_each(paths, [a, b, c, d], 3.0)
 
 
+def _crossing(angle_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return a horizontal cable, one crossing it at (320, 240) at ``angle_deg``, and the
+    crossing one's unit direction."""
+    th = np.radians(angle_deg)
+    u = np.array([np.cos(th), np.sin(th)])
+    b = line(*(np.array([320, 240]) - 300 * u), *(np.array([320, 240]) + 300 * u))
+    return line(60, 240, 580, 240), b, u
+
+
 @pytest.mark.parametrize(("angle_deg", "side", "width"),
                          [(20, -1.0, 12), (30, 1.0, 12), (40, -1.0, 12), (40, 1.0, 16),
                           (50, -1.0, 16)])
@@ -191,10 +200,7 @@ def test_cable_hidden_beside_a_crossing_is_bridged_through_the_other(
         angle_deg: float, side: float, width: int) -> None:
     # A disc hides cable b 30 px from where it crosses a: one half ends at the disc, the
     # other comes out of the gap inside a's band, so the gap's chord runs mostly on the mask.
-    th = np.radians(angle_deg)
-    u = np.array([np.cos(th), np.sin(th)])
-    a = line(60, 240, 580, 240)
-    b = line(*(np.array([320, 240]) - 300 * u), *(np.array([320, 240]) + 300 * u))
+    a, b, u = _crossing(angle_deg)
     m = render([a, b], width)
     disc = np.round(np.array([320, 240]) + side * 30 * u).astype(int)
     cv2.circle(m, (int(disc[0]), int(disc[1])), int(1.1 * width), 0, -1)
@@ -210,10 +216,7 @@ def test_crossing_hidden_under_a_disc_is_bridged_straight(
     # A disc over an acute crossing cuts its blob open on the obtuse sides: the acute
     # wedges left join each cable's arm to the other's in a V round the disc, no end is
     # left at the gap, and each V was traced as one path turning 130-150 degrees.
-    th = np.radians(angle_deg)
-    u = np.array([np.cos(th), np.sin(th)])
-    a = line(60, 240, 580, 240)
-    b = line(*(np.array([320, 240]) - 300 * u), *(np.array([320, 240]) + 300 * u))
+    a, b, _ = _crossing(angle_deg)
     m = render([a, b], width)
     cv2.circle(m, (320, 240), int(radius_w * width), 0, -1)
     assert_one_each(trace_mask(m), [a, b], width / 2)

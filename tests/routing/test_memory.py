@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from data.board import load_board
 from data.sim import CableSim
-from data.sim_curated import curated_goals
 from routing.encode import encode_path
-from routing.graph import build_graph
 from routing.lookahead import Move, choose_move
 from routing.planner import plan
 from routing.predict import PhysicsPredictor
+from tests.routing.states import curated_state, world_sequence
 
 #: (x, y) mm: the cable on nist-atb3 for curated goal_11 (seen in the closed loop, seed 1,
 #: experiment 190, before its tenth action), rounded to 0.1 mm. One edit is left: the goal
@@ -42,12 +40,8 @@ def test_the_held_insert_is_tried_after_the_free_one_failed() -> None:
     # predicted to take the cost from 1 to 10 was the fallback (9 in the world). Remembered
     # with their holds, the held insert is offered: foreseen to change the sequence at no
     # cost, it is taken, and in the world it inserts 25.
-    board = load_board("nist-atb3")
-    g = build_graph(board)
-    goal_path = next(c.path_mm for c in curated_goals() if c.name == "goal_11")
-    goal = encode_path(g, np.asarray(goal_path, dtype=np.float64))
-    cur = encode_path(g, _ONE_REGION_SHORT)
-    p = plan(g, cur, goal)
+    st = curated_state("goal_11", _ONE_REGION_SHORT)
+    board, g, goal, cur, p = st.board, st.graph, st.goal, st.current, st.plan
     assert p.cost == 1.0
     place = (324.8, 317.7)
     failed = [Move((310.0, 277.4), place, (), "paper", "insert"),
@@ -59,7 +53,6 @@ def test_the_held_insert_is_tried_after_the_free_one_failed() -> None:
     assert (m.label, len(m.holds_mm)) == ("paper", 1)
     assert m.place_key() not in {f.place_key() for f in failed}
     sim = CableSim(board, _ONE_REGION_SHORT, seed=0)
-    sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm), via_mm=list(m.via_mm))
-    seq = encode_path(g, sim.path_mm()).sequence
+    seq = world_sequence(sim, g, m)
     assert (21, 25, 18) in {seq[k:k + 3] for k in range(len(seq) - 2)}
     assert plan(g, encode_path(g, sim.path_mm()), goal).cost <= 1.0

@@ -4,14 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from data.board import load_board
 from data.sim import CableSim
-from data.sim_curated import curated_goals
 from routing.encode import encode_path
-from routing.graph import build_graph
 from routing.lookahead import Move, choose_move, thread_move
 from routing.planner import plan
-from routing.predict import PhysicsPredictor
+from routing.predict import PhysicsPredictor, execute
+from tests.routing.states import curated_state
 
 #: (x, y) mm: a cable dropped on nist-atb3 for curated goal_28 (seen in the closed loop, seed
 #: 1, experiment 177, before its first action), rounded to 0.1 mm. The goal runs through
@@ -33,12 +31,8 @@ def test_a_long_lead_threads_a_clip_the_cable_is_far_from() -> None:
     # leaves it at cost 27-30 and no thread is predicted to help: a lay is chosen, 25 -> 21);
     # led from 140 mm the end draws the cable onto the axis and it threads (25 -> 4 in the
     # world, as predicted).
-    board = load_board("nist-atb3")
-    g = build_graph(board)
-    goal_path = next(c.path_mm for c in curated_goals() if c.name == "goal_28")
-    goal = encode_path(g, np.asarray(goal_path, dtype=np.float64))
-    cur = encode_path(g, _FAR_FROM_THE_CLIP)
-    p = plan(g, cur, goal)
+    st = curated_state("goal_28", _FAR_FROM_THE_CLIP)
+    board, g, goal, cur, p = st.board, st.graph, st.goal, st.current, st.plan
     assert p.cost == 25.0
     clip = (g.n_regions + 4, g.n_regions + 5)  # C03's two entrances, bottom then top
     assert g.tunnel(clip[0]).component_id == "C03"
@@ -46,7 +40,7 @@ def test_a_long_lead_threads_a_clip_the_cable_is_far_from() -> None:
     def world(m: Move) -> tuple[tuple[int, ...], float]:
         """Return the sequence and plan cost after ``m`` in the world's physics."""
         sim = CableSim(board, _FAR_FROM_THE_CLIP, seed=0)
-        sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm), via_mm=list(m.via_mm))
+        execute(sim, m)
         enc = encode_path(g, sim.path_mm())
         return enc.sequence, plan(g, enc, goal).cost
 

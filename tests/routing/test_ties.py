@@ -6,12 +6,11 @@ import numpy as np
 
 from data.board import load_board
 from data.sim import CableSim
-from data.sim_curated import curated_goals
 from routing.encode import encode_path
-from routing.graph import build_graph
 from routing.lookahead import Move, choose_move, drags_across
 from routing.planner import plan
-from routing.predict import PhysicsPredictor
+from routing.predict import PhysicsPredictor, execute
+from tests.routing.states import curated_state, world_sequence
 
 #: (x, y) mm: the cable on nist-atb3 for curated goal_10 (the closed loop, seed 1, experiment
 #: 189, before its seventh action), rounded to 0.1 mm: head to tail `26 23 21 34 33 17 20 24
@@ -41,11 +40,6 @@ _END_PULLED_OUT = np.array([
 ])
 
 
-def _goal(name: str) -> np.ndarray:
-    return np.asarray(next(c.path_mm for c in curated_goals() if c.name == name),
-                      dtype=np.float64)
-
-
 def test_a_straight_drag_across_a_component_is_recognised() -> None:
     board = load_board("nist-atb3")
     # B01 spans x 165..215, y 280..300: a line clipping its lower left corner crosses it
@@ -61,11 +55,8 @@ def test_a_clean_finish_wins_over_a_drag_across_the_bridge() -> None:
     # and for the lay along the goal path. The drag was taken first; in the world its trailing
     # cable caught on the bridge and pulled the cable out of it (cost 3 -> 18). The lay is
     # now preferred, and it finishes in the world.
-    board = load_board("nist-atb3")
-    g = build_graph(board)
-    goal = encode_path(g, _goal("goal_10"))
-    cur = encode_path(g, _TAIL_ASTRAY)
-    p = plan(g, cur, goal)
+    st = curated_state("goal_10", _TAIL_ASTRAY)
+    board, g, goal, cur, p = st.board, st.graph, st.goal, st.current, st.plan
     assert p.cost == 3.0
     choice = choose_move(g, p, cur, goal, predict=PhysicsPredictor(board))
     assert choice is not None
@@ -73,7 +64,7 @@ def test_a_clean_finish_wins_over_a_drag_across_the_bridge() -> None:
     assert choice.predicted_cost == 0.0
     assert not drags_across(board, m)
     sim = CableSim(board, _TAIL_ASTRAY, seed=0)
-    sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm), via_mm=list(m.via_mm))
+    execute(sim, m)
     assert plan(g, encode_path(g, sim.path_mm()), goal).cost == 0.0
 
 
@@ -82,11 +73,8 @@ def test_a_move_back_to_a_stuck_state_loses_the_tie() -> None:
     # one edit. The first leads back to the sequence from which the insert had failed (and
     # did again, twice, in the closed loop); the second to a new one, from which the end's
     # move finishes.
-    board = load_board("nist-atb3")
-    g = build_graph(board)
-    goal = encode_path(g, _goal("goal_11"))
-    cur = encode_path(g, _END_PULLED_OUT)
-    p = plan(g, cur, goal)
+    st = curated_state("goal_11", _END_PULLED_OUT)
+    board, g, goal, cur, p = st.board, st.graph, st.goal, st.current, st.plan
     assert p.cost == 2.0
     stuck = (12, 11, 15, 13, 7, 31, 32, 21, 18, 10, -1)
     pred = PhysicsPredictor(board)
@@ -96,9 +84,6 @@ def test_a_move_back_to_a_stuck_state_loses_the_tie() -> None:
     assert choice is not None
     assert naive.move.key() != choice.move.key()
     assert choice.predicted_cost == 1.0
-    sim = CableSim(board, _END_PULLED_OUT, seed=0)
-    m = choice.move
-    sim.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm), via_mm=list(m.via_mm))
-    seq = encode_path(g, sim.path_mm()).sequence
+    seq = world_sequence(CableSim(board, _END_PULLED_OUT, seed=0), g, choice.move)
     assert seq not in (stuck, stuck[::-1])
     assert (21, 25, 18) in {seq[k:k + 3] for k in range(len(seq) - 2)}

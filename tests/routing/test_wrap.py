@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from data.board import load_board
 from data.sim import CableSim
-from data.sim_curated import curated_goals
 from routing.encode import encode_path
-from routing.graph import build_graph
-from routing.lookahead import Move, choose_move, thread_move
+from routing.lookahead import choose_move, thread_move
 from routing.planner import plan
 from routing.predict import PhysicsPredictor
 from routing.wrap import wrapped_tunnels
+from tests.routing.states import curated_state, world_sequence
 
 #: (x, y) mm: a cable dropped on nist-atb3 for curated goal_12 (seen in the closed loop, seed
 #: 1, experiment 191, before its first action), rounded to 0.1 mm. The goal runs through clip
@@ -37,25 +35,15 @@ def test_a_thread_that_wraps_the_clip_waits_for_a_lay() -> None:
     # mouth (cost 30 -> 11, the best predicted), a trap no move undid for ten actions in the
     # closed loop. Laid first, the cable lies on the goal's side and the thread then taken
     # runs through the clip from there.
-    board = load_board("nist-atb3")
-    g = build_graph(board)
-    goal_path = next(c.path_mm for c in curated_goals() if c.name == "goal_12")
-    goal = encode_path(g, np.asarray(goal_path, dtype=np.float64))
-    cur = encode_path(g, _PAST_THE_CLIP)
-    p = plan(g, cur, goal)
+    st = curated_state("goal_12", _PAST_THE_CLIP)
+    board, g, goal, cur, p = st.board, st.graph, st.goal, st.current, st.plan
     assert p.cost == 30.0
     clip = (g.n_regions, g.n_regions + 1)  # C01's entrances, left then right
     assert g.tunnel(clip[0]).component_id == "C01"
     sim = CableSim(board, _PAST_THE_CLIP, seed=0)
-
-    def world(s: CableSim, m: Move) -> tuple[int, ...]:
-        """Return the sequence after ``m`` in ``s`` (the world's physics, in place)."""
-        s.pick_place(m.pick_mm, m.place_mm, fixed_mm=list(m.holds_mm), via_mm=list(m.via_mm))
-        return encode_path(g, s.path_mm()).sequence
-
     thread = thread_move(g, p, cur, 140.0)
     assert thread is not None
-    wrapped = world(CableSim(board, _PAST_THE_CLIP, seed=0), thread)
+    wrapped = world_sequence(CableSim(board, _PAST_THE_CLIP, seed=0), g, thread)
     assert wrapped == (24, 20, 17, 15, 9, 8, 4, 6, 27, 28, 8)
     assert wrapped_tunnels(g, wrapped, goal.sequence) == 1
 
@@ -63,12 +51,12 @@ def test_a_thread_that_wraps_the_clip_waits_for_a_lay() -> None:
     choice = choose_move(g, p, cur, goal, predict=model)
     assert choice is not None
     assert choice.move.label != "thread"
-    world(sim, choice.move)
+    world_sequence(sim, g, choice.move)
     cur2 = encode_path(g, sim.path_mm())
     second = choose_move(g, plan(g, cur2, goal), cur2, goal, predict=model)
     assert second is not None
     assert second.move.label == "thread"
-    seq = world(sim, second.move)
+    seq = world_sequence(sim, g, second.move)
     assert any(seq[k:k + 2] == clip for k in range(len(seq) - 1))
     assert wrapped_tunnels(g, seq, goal.sequence) == 0
 
