@@ -40,6 +40,7 @@ from data.types import (
     Failure,
     FailureReason,
     FrameDetection,
+    Move,
     Plan,
     RegionGraph,
     Sequence,
@@ -48,7 +49,6 @@ from detection.pipeline import Detector
 from routing.encode import encode_path, validate_sequence
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
-from routing.lookahead import Move
 from routing.planner import plan
 
 #: The row key of a frame's traceback (not a report column: the run logs and drops it).

@@ -6,8 +6,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from data.types import FloatArray, FrameDetection, Plan, RegionGraph
-from routing.lookahead import Move
+from data.types import FloatArray, FrameDetection, Move, Plan, RegionGraph
 
 U8Image = npt.NDArray[np.uint8]
 

@@ -12,9 +12,9 @@ import numpy as np
 
 from data.board import XY, BoardSpec
 from data.errors import InputError
-from data.types import Action, EditKind, Encoding, FloatArray, Plan, RegionGraph, Sequence
+from data.types import Action, EditKind, Encoding, FloatArray, Move, Plan, RegionGraph, Sequence
 from routing.encode import encode_path, parse_sequence, validate_sequence
-from routing.lookahead import Move, choose_move
+from routing.lookahead import choose_move
 from routing.predict import PhysicsPredictor, Predictor
 
 

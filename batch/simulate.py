@@ -27,11 +27,12 @@ from data.errors import SimulationError
 from data.sim import CableSim
 from data.sim_curated import curated_goals
 from data.sim_random import random_cable_state
-from data.types import Encoding, Plan, RegionGraph
+from data.types import Encoding, Move, PlaceKey, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
 from routing.levenshtein import warm_up
-from routing.lookahead import Move, PlaceKey, choose_move, lay_step, next_paper_move
+from routing.lookahead import choose_move
+from routing.moves import lay_step, next_paper_move
 from routing.planner import plan
 from routing.predict import (
     GeometricPredictor,

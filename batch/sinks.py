@@ -25,8 +25,7 @@ import pyarrow.parquet as pq
 
 from data.board import XY
 from data.errors import InputError
-from data.types import Action, BoardPose, Sequence
-from routing.lookahead import Move
+from data.types import Action, BoardPose, Move, Sequence
 
 #: One row of a table: column name -> value (None for null).
 Row = dict[str, Any]

@@ -40,8 +40,7 @@ from batch.robot import (
 )
 from data.board import XY
 from data.errors import ScriptError
-from data.types import Action, Failure, FailureReason
-from routing.lookahead import Move
+from data.types import Action, Failure, FailureReason, Move
 
 FloatArray = npt.NDArray[np.float64]
 XYZ = tuple[float, float, float]

@@ -250,6 +250,60 @@ class Plan:
         return self.actions[0] if self.actions else None
 
 
+#: Two moves whose points all agree to this many mm are the same move.
+SAME_MOVE_MM = 5.0
+#: Place points (mm) that agree to this are one move in a revisited state (``place_key``).
+TABU_MM = 10.0
+#: A move's place key: its label, its number of holds and its place point to ``TABU_MM``.
+PlaceKey = tuple[str, int, int, int]
+
+
+@dataclass(frozen=True)
+class Move:
+    """One executable manipulation, board frame, mm.
+
+    Attributes:
+        pick_mm, place_mm: (x, y) mm.
+        holds_mm: (x, y) mm points held still by other arms during the move.
+        label: where the move comes from: ``"paper"`` (a plan action), ``"free"`` (a plan
+            action without holds), ``"end"`` (a free end dragged through the edits at that
+            end), ``"stretch"`` (a wrong stretch between two fixed points moved as one),
+            ``"match"`` (a cable point put on the goal path's point at the same arc fraction),
+            ``"thread"`` (a free end led through a tunnel, ``routing.moves.thread_move``),
+            ``"lay"`` (a free end led along the whole goal path, ``routing.moves.lay_moves``),
+            ``"lay-start"`` (an end put at its goal end before a lay,
+            ``routing.moves.lay_step``), ``"finish"`` (a wrong end led along the goal path
+            from the last matched element, ``routing.moves.finish_moves``).
+        edit: the plan edit's kind (``"replace"``, ``"remove"``, ``"insert"``) or ``"multi"``.
+        via_mm: (x, y) mm points the carry passes through on its way to the place point.
+    """
+
+    pick_mm: XY
+    place_mm: XY
+    holds_mm: tuple[XY, ...]
+    label: str = "paper"
+    edit: str = "multi"
+    via_mm: tuple[XY, ...] = ()
+
+    def key(self) -> tuple[int, ...]:
+        """Return the move rounded to ``SAME_MOVE_MM``: equal keys are the same move."""
+        pts = [self.pick_mm, *self.via_mm, self.place_mm, *sorted(self.holds_mm)]
+        return tuple(round(c / SAME_MOVE_MM) for p in pts for c in p)
+
+    def place_key(self) -> PlaceKey:
+        """Return the move's label with its number of holds, and its place to ``TABU_MM``.
+
+        The place comes from the goal, the pick from the cable: back in a state already seen
+        (the same sequence, the cable lying a little differently), the same move has the
+        same place key. The number of holds counts: with a hold and without are two moves
+        (seed 1 exp 190: a plan action without a hold pulled the cable's end out of its
+        region; with one, it made the edit); ``routing.lookahead.choose_move`` offers a move
+        remembered with other holds again only when it is foreseen to change the sequence.
+        """
+        return (self.label, len(self.holds_mm), round(self.place_mm[0] / TABU_MM),
+                round(self.place_mm[1] / TABU_MM))
+
+
 # --- perception ----------------------------------------------------------------------------
 
 

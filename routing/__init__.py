@@ -3,8 +3,9 @@
 ``decompose`` splits the board into convex regions, ``graph`` builds G_s, ``encode`` turns a
 cable path into its sequence of vertices, ``levenshtein`` is the paper's modified edit
 distance and ``planner`` turns its edits into pick-and-place actions in board mm;
-``lookahead`` is the improved planner (moves, candidates, the choice) and ``predict`` the
-models it predicts a move's result with.
+``moves`` turns plans into executable moves and offers the improved planner's candidates,
+``lookahead`` is the improved planner's choice and ``predict`` the models it predicts a move's
+result with.
 """
 
 from routing.encode import encode_path, reduce_slack, validate_sequence

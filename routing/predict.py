@@ -6,7 +6,7 @@
   whose parameters are off the simulated world's (``MODEL_PARAMS``), with
   :func:`oracle_predictor` the world's own physics (an upper bound of what a model buys).
 
->>> from routing.lookahead import Move
+>>> from data.types import Move
 >>> path = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
 >>> predict_path(path, Move((30.0, 0.0), (30.0, 10.0), ())).round(1)[-1].tolist()
 [30.0, 10.0]
@@ -28,7 +28,7 @@ from data.sim_geometry import tunnel_geometry
 from data.sim_types import ActionRecord, SimParams
 
 if TYPE_CHECKING:
-    from routing.lookahead import Move
+    from data.types import Move
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -24,7 +24,7 @@ from data.errors import InputError
 from data.sim import CableSim
 from routing.encode import encode_path
 from routing.graph import build_graph
-from routing.lookahead import next_paper_move
+from routing.moves import next_paper_move
 from routing.planner import plan
 
 

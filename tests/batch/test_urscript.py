@@ -24,8 +24,7 @@ from batch.robot import (
 )
 from batch.urscript import Rejection, Script, TargetName, generate_script, has_ik
 from data.errors import ScriptError
-from data.types import Action, EditKind, FailureReason
-from routing.lookahead import Move
+from data.types import Action, EditKind, FailureReason, Move
 from tests.batch.script_checker import check_script
 
 CAPS = {"movel": (SPEED_CAPS.accel_mm_s2 / 1000.0, SPEED_CAPS.linear_mm_s / 1000.0),

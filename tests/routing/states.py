@@ -10,10 +10,9 @@ import numpy.typing as npt
 from data.board import BoardSpec, load_board
 from data.sim import CableSim
 from data.sim_curated import curated_goals
-from data.types import Encoding, Plan, RegionGraph
+from data.types import Encoding, Move, Plan, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
-from routing.lookahead import Move
 from routing.planner import plan
 from routing.predict import execute
 

@@ -8,16 +8,14 @@ import numpy as np
 
 from data.board import board_from_dict
 from data.sim import CableSim
-from data.types import Encoding, RegionGraph
+from data.types import Encoding, Move, PlaceKey, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
-from routing.lookahead import (
+from routing.lookahead import choose_move, shape_distance
+from routing.moves import (
     THREAD_LEADS_MM,
-    Move,
-    PlaceKey,
     anchored,
     arc_position,
-    choose_move,
     correspondence_moves,
     finish_moves,
     lay_moves,
@@ -26,7 +24,6 @@ from routing.lookahead import (
     next_paper_move,
     paper_moves,
     reachable_holds,
-    shape_distance,
     thread_move,
     tunnel_anchors,
 )

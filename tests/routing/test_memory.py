@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from data.sim import CableSim
+from data.types import Move
 from routing.encode import encode_path
-from routing.lookahead import Move, choose_move
+from routing.lookahead import choose_move
 from routing.planner import plan
 from routing.predict import PhysicsPredictor
 from tests.routing.states import curated_state, world_sequence

@@ -7,10 +7,11 @@ import numpy as np
 from data.board import load_board
 from data.sim import CableSim
 from data.sim_curated import curated_goals
-from data.types import Encoding, RegionGraph
+from data.types import Encoding, Move, RegionGraph
 from routing.encode import encode_path
 from routing.graph import build_graph
-from routing.lookahead import Move, choose_move, next_paper_move
+from routing.lookahead import choose_move
+from routing.moves import next_paper_move
 from routing.planner import plan
 from routing.predict import PhysicsPredictor
 

@@ -10,7 +10,7 @@ from data.sim import CableSim
 from data.sim_curated import curated_goals
 from routing.encode import encode_path
 from routing.graph import build_graph
-from routing.lookahead import next_paper_move
+from routing.moves import next_paper_move
 from routing.planner import plan
 from routing.predict import MODEL_PARAMS, PhysicsPredictor, clear_of
 

@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from data.sim import CableSim
+from data.types import Move
 from routing.encode import encode_path
-from routing.lookahead import Move, choose_move, thread_move
+from routing.lookahead import choose_move
+from routing.moves import thread_move
 from routing.planner import plan
 from routing.predict import PhysicsPredictor, execute
 from tests.routing.states import curated_state

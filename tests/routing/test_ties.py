@@ -6,8 +6,9 @@ import numpy as np
 
 from data.board import load_board
 from data.sim import CableSim
+from data.types import Move
 from routing.encode import encode_path
-from routing.lookahead import Move, choose_move, drags_across
+from routing.lookahead import choose_move, drags_across
 from routing.planner import plan
 from routing.predict import PhysicsPredictor, execute
 from tests.routing.states import curated_state, world_sequence

@@ -6,7 +6,8 @@ import numpy as np
 
 from data.sim import CableSim
 from routing.encode import encode_path
-from routing.lookahead import choose_move, thread_move
+from routing.lookahead import choose_move
+from routing.moves import thread_move
 from routing.planner import plan
 from routing.predict import PhysicsPredictor
 from routing.wrap import wrapped_tunnels
