@@ -20,7 +20,16 @@ import numpy as np
 from data.errors import InputError
 from data.types import Failure, FailureReason
 from detection.contrast import segment_by_contrast
-from detection.pieces import BoolArray, Parts, UInt8Array, cable_like, clean_parts, grow, window
+from detection.pieces import (
+    HULL_RATIO,
+    BoolArray,
+    Parts,
+    UInt8Array,
+    cable_like,
+    clean_parts,
+    grow,
+    window,
+)
 from detection.trace import PHOTO_MASKS, trace_mask
 
 
@@ -277,18 +286,20 @@ def hsv_image(img: UInt8Array) -> UInt8Array:
 def colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
                        target: CableColor | tuple[int, int, int] | None, min_area: int,
                        min_len: float, min_aspect: float, max_width: float,
-                       extra_aspect: float | None) -> list[_Candidate]:
+                       extra_aspect: float | None, min_hull_ratio: float = HULL_RATIO
+                       ) -> list[_Candidate]:
     """Return the colour classes with cable-like pixels (``target`` only, if given), best first.
 
     Grey is where shadows and component edges fall: it ranks at half its score, so it is the
-    cable only when no colour comes within half of it.
+    cable only when no colour comes within half of it. ``min_hull_ratio``: as ``cable_like``.
     """
     classes = list(CableColor) if target is None else [target]
     cands = []
     for cls in classes:
         raw = cv2.bitwise_and(class_mask(hsv, cls, False), allowed).view(np.bool_)
         parts = clean_parts(raw, min_area)
-        m, score = cable_like(parts, min_len, min_aspect, max_width, extra_aspect)
+        m, score = cable_like(parts, min_len, min_aspect, max_width, extra_aspect,
+                              min_hull_ratio=min_hull_ratio)
         if score > 0:
             share = int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(raw)))
             cands.append(_Candidate(cls, m, score, share, parts))
@@ -297,11 +308,13 @@ def colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
 
 
 def with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int, int, int],
-                mask: BoolArray, min_area: int) -> BoolArray:
+               mask: BoolArray, min_area: int, max_gain: float | None = None) -> BoolArray:
     """Return a class's mask grown by its loose window (shaded, glossy stretches).
 
     The loose pieces are kept where they touch the strict mask, looked for in its bounding
     box grown by ``_GROW_MARGIN_PX`` only. White and grey are not grown: the board is of those.
+    A growth to more than ``max_gain`` times the mask is the background's colour, not
+    shading: then the mask as it is (None: any growth).
     """
     if cls in (CableColor.WHITE, CableColor.GREY):
         return mask
@@ -310,9 +323,11 @@ def with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int
         return mask
     loose = clean_parts(cv2.bitwise_and(class_mask(hsv[win], cls, True),
                                         allowed[win]).view(np.bool_), min_area).mask()
-    mask = mask.copy()
-    mask[win] = grow(mask[win], loose)
-    return mask
+    out = mask.copy()
+    out[win] = grow(mask[win], loose)
+    if max_gain is not None and np.count_nonzero(out) > max_gain * np.count_nonzero(mask):
+        return mask
+    return out
 
 
 def _name(cls: CableColor | tuple[int, int, int]) -> str:

@@ -11,14 +11,13 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from data.types import Centreline, Failure
+from data.types import Centreline
 from detection.cable import (
     CableColor,
     bgr_image,
     colour_candidates,
     hsv_image,
     parse_color,
-    segment_cable,
     with_loose,
 )
 from detection.contrast import LIT_REACH_PX
@@ -41,6 +40,14 @@ THIN_PX = 6.0
 #: pipeline's 0.08 is for a cable on a board in view; a photo of cables alone may be a
 #: close-up: on bench/trace.py --photo, 640x480 seeds 0-4, 0.08 -> 0.12: 648 -> 738 of 1,602).
 MAX_WIDTH_FRAC = 0.12
+#: A colour class's loose window (``cable.with_loose``) that takes in more than this many
+#: times its strict pixels is the table's colour, not shading (red or yellow on brown wood:
+#: bench/trace.py --photo 640x480 seeds 0 / 1, 152 / 140 -> 168 / 153 of 313 / 319 cables).
+LOOSE_GAIN = 2.0
+#: A photo's cable is hollow at a hull of this many times its area (``pieces.cable_like``'s
+#: 2.0 is for a board with holes; a thick cable in a close-up has a hull of 1.5-2: seeds
+#: 0 / 1 with LOOSE_GAIN, 168 / 153 -> 170 / 158).
+PHOTO_HULL_RATIO = 1.3
 #: ``trace_image`` with ``auto`` traces every colour class whose cable-like pixels come to
 #: this share of the best one's (several cables of different colours in one photo).
 AUTO_SHARE = 0.25
@@ -99,15 +106,20 @@ def trace_large_mask(mask: BoolArray) -> list[Centreline]:
 
 def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
     """Return the cables traced in a photo, and their mean width (pixels: area / length)."""
-    if parse_color(color) is not None:
-        mask = segment_cable(img, color, max_cables=None, max_width_frac=MAX_WIDTH_FRAC)
-        masks = [] if isinstance(mask, Failure) else [mask]
-    else:
-        masks = _auto_masks(img)
+    target = parse_color(color)
+    masks = _auto_masks(img) if target is None else _class_masks(img, target)
     masks = [fill_slits(m) for m in masks]
     paths = [p for m in masks for p in trace_mask(m, params=PHOTO_MASKS)]
     area = sum(int(np.count_nonzero(m)) for m in masks)
     return paths, area / max(1e-9, sum(p.length_px for p in paths))
+
+
+def _class_masks(img: UInt8Array, target: CableColor | tuple[int, int, int]) -> list[BoolArray]:
+    """Return the mask of a named colour's cables in a photo (none or one)."""
+    hsv, allowed, min_area, min_len, max_width = _setting(img)
+    cands = colour_candidates(hsv, allowed, target, min_area, min_len, 6.0, max_width, None,
+                              PHOTO_HULL_RATIO)
+    return [with_loose(hsv, allowed, c.cls, c.mask, min_area, LOOSE_GAIN) for c in cands[:1]]
 
 
 def _auto_masks(img: UInt8Array) -> list[BoolArray]:
@@ -117,13 +129,9 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
     (``standout_mask``) away from the colour classes' cables: a cable of the table's own hue
     (orange on wood: the class takes in the table) or of no class.
     """
-    img = bgr_image(img)
-    hgt, wid = img.shape[:2]
-    min_area = max(15, int(2e-5 * hgt * wid))
-    min_len, max_width = 0.1 * min(hgt, wid), MAX_WIDTH_FRAC * min(hgt, wid)
-    hsv = hsv_image(img)
-    allowed = np.ones((hgt, wid), np.uint8)
-    cands = colour_candidates(hsv, allowed, None, min_area, min_len, 6.0, max_width, None)
+    hsv, allowed, min_area, min_len, max_width = _setting(img)
+    cands = colour_candidates(hsv, allowed, None, min_area, min_len, 6.0, max_width, None,
+                              PHOTO_HULL_RATIO)
     # A class whose pixels are mostly not cable-shaped, or in many pieces, is a texture's
     cands = [c for c in cands if c.share >= _MIN_SHARE and _pieces(c.mask) <= _MAX_PIECES]
     colours = [c for c in cands if c.cls is not CableColor.GREY] or cands[:1]
@@ -135,19 +143,27 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
         # own: once the class is a cable's, its pieces as wide and at least
         # ``_PIECE_ASPECT`` times as long are kept.
         m, _ = cable_like(c.parts, min_len, 6.0, max_width, _PIECE_ASPECT,
-                          extra_length_px=0.0)
-        grown = with_loose(hsv, allowed, c.cls, m, min_area)
-        # a loose class that takes in as much again is the table's colour, not shading
-        out.append(grown if np.count_nonzero(grown) <= 2 * np.count_nonzero(m) else m)
+                          extra_length_px=0.0, min_hull_ratio=PHOTO_HULL_RATIO)
+        out.append(with_loose(hsv, allowed, c.cls, m, min_area, LOOSE_GAIN))
     rest = standout_mask(img)
     if out:
         # the found cables' pixels, their anti-aliased rims and cast shadows
         found = np.logical_or.reduce(out).view(np.uint8)
         rest &= ~(cv2.dilate(found, SQUARE3, iterations=LIT_REACH_PX) > 0)
-    m, score = cable_like(clean_parts(rest, min_area), min_len, 6.0, max_width)
+    m, score = cable_like(clean_parts(rest, min_area), min_len, 6.0, max_width,
+                          min_hull_ratio=PHOTO_HULL_RATIO)
     share = int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(rest)))
     return [*out, m] if score > 0 and share >= _MIN_SHARE and _pieces(m) <= _MAX_PIECES \
         else out
+
+
+def _setting(img: UInt8Array) -> tuple[UInt8Array, UInt8Array, int, float, float]:
+    """Return a photo's HSV, the all-allowed (H, W) uint8 ones, and its least piece area,
+    least cable length and widest cable (px)."""
+    hgt, wid = img.shape[:2]
+    min_area = max(15, int(2e-5 * hgt * wid))
+    return (hsv_image(img), np.ones((hgt, wid), np.uint8), min_area, 0.1 * min(hgt, wid),
+            MAX_WIDTH_FRAC * min(hgt, wid))
 
 
 def _pieces(mask: BoolArray) -> int:

@@ -19,6 +19,9 @@ UInt8Array = npt.NDArray[np.uint8]
 #: A piece is kept whatever its outline when its width is at most this times the width of
 #: the main cable (a curled end, a hook, a spiral: thin but neither long nor hollow).
 EXTRA_WIDTH = 1.5
+#: A component is hollow (a curved cable, not a filled blob or a board with holes) when its
+#: convex hull is this many times its area.
+HULL_RATIO = 2.0
 #: A pixel's 4-neighbourhood (the rim of a component: its pixels with a background one).
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 #: A pixel's 8-neighbourhood (dilations by a pixel a step).
@@ -79,7 +82,7 @@ def clean_parts(mask: BoolArray, min_area_px: int) -> Parts:
 def cable_like(
     parts: Parts, min_length_px: float, min_aspect: float, max_width_px: float,
     extra_aspect: float | None = None, joint_outline: bool = False,
-    extra_length_px: float | None = None,
+    extra_length_px: float | None = None, min_hull_ratio: float = HULL_RATIO,
 ) -> tuple[BoolArray, float]:
     """Keep the elongated components of a mask; return them and their estimated total length.
 
@@ -91,7 +94,8 @@ def cable_like(
     ``joint_outline`` also takes a component whose hull ratio times bounding-box aspect is at
     least ``min_aspect``: a light cable found by contrast is widened by its own cast shadow,
     most when it lies across the light, and a short, gently curved one is then neither
-    hollow nor narrow enough alone (a board with holes is neither by far).
+    hollow nor narrow enough alone (a board with holes is neither by far). Hollow: a hull at
+    least ``min_hull_ratio`` times the component's area.
 
     Once a cable-like component is found, any other component at most ``EXTRA_WIDTH`` times
     as wide as the longest one, at least ``extra_length_px`` (default ``min_length_px``) long
@@ -124,7 +128,7 @@ def cable_like(
         hull_ratio = float(cv2.contourArea(cv2.convexHull(pts))) / area
         (_, (rw, rh), _) = cv2.minAreaRect(pts)
         rect_aspect = max(rw, rh) / max(1.0, min(rw, rh))
-        if hull_ratio >= 2.0 or rect_aspect >= min_aspect or \
+        if hull_ratio >= min_hull_ratio or rect_aspect >= min_aspect or \
                 (joint_outline and hull_ratio * rect_aspect >= min_aspect):
             keep[k] = True
     if keep.any():

@@ -174,3 +174,30 @@ def test_trace_image_takes_a_close_up_of_a_thick_cable() -> None:
         assert len(paths) == 1, colour
         d, _ = cKDTree(c).query(paths[0])
         assert float(d.mean()) < 3.0, colour
+
+
+def test_a_warm_cable_on_a_brown_table_is_traced_by_its_colour() -> None:
+    # Yellow's loose window (shaded stretches) takes in the brown table round the cable:
+    # grown by it the mask is three times the cable, so the cable's own class is kept.
+    img = _table((95, 125, 160))
+    c = curve()
+    draw(img, c, (30, 170, 230), width=14)
+    paths = [p.points_px for p in trace_image(img, "yellow")]
+    assert len(paths) == 1
+    d, _ = cKDTree(c).query(paths[0])
+    assert float(d.mean()) < 1.5
+
+
+def test_a_short_thick_cable_with_a_loop_is_no_blob() -> None:
+    # 24 px wide, leaving the photo on the left and curling round once: its hull is 1.9
+    # times its area, under the board pipeline's 2 (a board with holes is not hollow).
+    img = _table((150, 150, 150))
+    s = np.linspace(0.0, 1.0, 2000)
+    th = 2 * np.pi * np.clip((s - 0.4) / 0.5, 0.0, 1.0)
+    c = np.stack([-20 + 220 * s + 70 * np.sin(th), 200 + 60 * s - 70 * (1 - np.cos(th))],
+                 axis=1)
+    draw(img, c, (40, 150, 40), width=24)
+    paths = trace_image(img, "green")
+    assert len(paths) == 1
+    d, _ = cKDTree(paths[0].points_px).query(c[c[:, 0] >= 0])
+    assert float(np.percentile(d, 97)) < 6.0
