@@ -9,8 +9,9 @@ crossings, 20 % of masks with a disc hiding part of a cable and a few specks of 
 
 A cable is traced right when one path covers its visible part end to end: 97 % of the cable
 within max(3, width / 2) of the path and 97 % of the path within that of the cable. Reported
-per group (1 cable, 2-3, 4-5), per bucket of the crossing angle between two cables (a crossing
-is right when both its cables are), with the median and 90th-percentile ms per mask.
+per group (1 cable, 2-3, 4-5), per bucket of the mask's mean cable width, per bucket of the
+crossing angle between two cables (a crossing is right when both its cables are), with the
+median and 90th-percentile ms per mask.
 
     python bench/trace.py [--n 40] [--seed 0] [--sizes 640x480,1280x720] [--clean | --photo]
 """
@@ -41,6 +42,8 @@ FloatArray = npt.NDArray[np.float64]
 
 GROUPS = {"1": (1, 1), "2-3": (2, 3), "4-5": (4, 5)}
 ANGLE_BUCKETS = ((0.0, 30.0), (30.0, 45.0), (45.0, 60.0), (60.0, 90.01))
+#: Buckets of a mask's mean cable width (px).
+WIDTH_BUCKETS = ((0.0, 16.0), (16.0, 24.0), (24.0, 32.0), (32.0, 48.0))
 
 
 @dataclass
@@ -254,6 +257,7 @@ def main() -> None:
         times: list[float] = []
         groups: dict[str, list[int]] = {}
         buckets = {f"{lo:.0f}-{min(hi, 90):.0f}": [0, 0] for lo, hi in ANGLE_BUCKETS}
+        by_width = {f"{lo:.0f}-{hi:.0f}": [0, 0] for lo, hi in WIDTH_BUCKETS}
         extra = 0
         for name, (k0, k1) in GROUPS.items():
             right = total = 0
@@ -268,6 +272,10 @@ def main() -> None:
                       for c, cw in zip(sc.cables, sc.widths, strict=True)]
                 right += sum(ok)
                 total += len(ok)
+                for (lo, hi), key in zip(WIDTH_BUCKETS, by_width, strict=True):
+                    if lo <= float(np.mean(sc.widths)) < hi:
+                        by_width[key][0] += sum(ok)
+                        by_width[key][1] += len(ok)
                 extra += max(0, len(paths) - len(sc.cables))
                 for i, j, ang in sc.crossings:
                     for (lo, hi), key in zip(ANGLE_BUCKETS, buckets, strict=True):
@@ -285,6 +293,8 @@ def main() -> None:
             "fraction_right": round(all_right / all_total, 3),
             "by_cables": {k: {"cables": v[1], "right": round(v[0] / max(v[1], 1), 3)}
                           for k, v in groups.items()},
+            "by_width_px": {k: {"cables": v[1], "right": round(v[0] / max(v[1], 1), 3)}
+                            for k, v in by_width.items()},
             "by_crossing_deg": {k: {"crossings": v[1], "right": round(v[0] / max(v[1], 1), 3)}
                                 for k, v in buckets.items()},
             "extra_paths": extra,

@@ -30,7 +30,7 @@ from detection.pieces import (
     clean_parts,
     fill_slits,
 )
-from detection.trace import PHOTO_MASKS, trace_mask
+from detection.trace import trace_mask
 
 #: ``trace_image`` traces a photo larger than ``WORK_SIDE_PX`` shrunk to it (an 11 MP photo
 #: took 4-6 s), unless its cables would be thinner than this there (pixels; thinner ones
@@ -109,7 +109,11 @@ def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
     target = parse_color(color)
     masks = _auto_masks(img) if target is None else _class_masks(img, target)
     masks = [fill_slits(m) for m in masks]
-    paths = [p for m in masks for p in trace_mask(m, params=PHOTO_MASKS)]
+    # The mask tracer's own settings: the board pipeline's (``PHOTO_MASKS``: smoothed edges,
+    # more holes filled) closed the gaps between close cables (bench/trace.py --photo,
+    # 640x480 seeds 0-4: 806 -> 914 of 1,602; smoothing -29 and hole filling -31 of it on
+    # seeds 0 and 1)
+    paths = [p for m in masks for p in trace_mask(m)]
     area = sum(int(np.count_nonzero(m)) for m in masks)
     return paths, area / max(1e-9, sum(p.length_px for p in paths))
 
