@@ -13,7 +13,7 @@ per group (1 cable, 2-3, 4-5), per bucket of the mask's mean cable width, per bu
 crossing angle between two cables (a crossing is right when both its cables are), with the
 median and 90th-percentile ms per mask.
 
-    python bench/trace.py [--n 40] [--seed 0] [--sizes 640x480,1280x720] [--clean | --photo]
+    python bench/trace.py [--n 40] [--seed 0] [--sizes WxH,...] [--clean | --photo [--mixed]]
 """
 
 from __future__ import annotations
@@ -203,21 +203,24 @@ PHOTO_CABLES = (((40, 40, 200), "red"), ((200, 90, 30), "blue"), ((40, 150, 40),
 PHOTO_TABLES = ((150, 150, 150), (95, 125, 160), (200, 200, 195), (60, 60, 65))
 
 
-def photo_of(sc: Scene, rng: np.random.Generator) -> tuple[npt.NDArray[np.uint8], str]:
+def photo_of(sc: Scene, rng: np.random.Generator,
+             mixed: bool = False) -> tuple[npt.NDArray[np.uint8], str]:
     """Render a scene's cables, all of one colour, as a photo on a table; return it and the
-    colour's name.
+    colour's name (``mixed``: each cable of another colour, and ``"auto"``).
 
     Each cable in turn over the ones before (a crossing hides the lower cable), shaded
     (a dark rim, a highlight along the top), the table lit unevenly, blurred, noisy, JPEG.
     """
     h, w = sc.mask.shape
-    bgr, name = PHOTO_CABLES[int(rng.integers(len(PHOTO_CABLES)))]
+    first = int(rng.integers(len(PHOTO_CABLES)))
+    name = "auto" if mixed else PHOTO_CABLES[first][1]
     table = np.array(PHOTO_TABLES[int(rng.integers(len(PHOTO_TABLES)))], np.float64)
     light = 0.8 + 0.4 * np.linspace(0.0, 1.0, w)[None, :] * rng.uniform(0.3, 1.0)
     img = (table[None, None, :] * light[..., None]).repeat(h, axis=0)
-    dark = tuple(0.45 * c for c in bgr)
-    lit = tuple(min(255.0, 1.35 * c + 40) for c in bgr)
-    for c, cw in zip(sc.cables, sc.widths, strict=True):
+    for k, (c, cw) in enumerate(zip(sc.cables, sc.widths, strict=True)):
+        bgr = PHOTO_CABLES[(first + k * mixed) % len(PHOTO_CABLES)][0]
+        dark = tuple(0.45 * v for v in bgr)
+        lit = tuple(min(255.0, 1.35 * v + 40) for v in bgr)
         pts = [np.round(c).astype(np.int32)]
         cv2.polylines(img, pts, False, dark, round(cw), cv2.LINE_AA)
         cv2.polylines(img, pts, False, bgr, max(1, round(0.8 * cw)), cv2.LINE_AA)
@@ -248,6 +251,8 @@ def main() -> None:
     ap.add_argument("--photo", action="store_true",
                     help="the same cables rendered as photos, all of one colour, traced "
                          "from the photo with that colour's name (detection.photo)")
+    ap.add_argument("--mixed", action="store_true",
+                    help="with --photo: each cable of another colour, traced with 'auto'")
     args = ap.parse_args()
     trace_mask(np.pad(np.ones((5, 40), np.uint8), 10))  # warm-up (imports, caches)
     out: dict[str, object] = {}
@@ -264,7 +269,8 @@ def main() -> None:
             for _ in range(args.n):
                 sc = make_scene(rng, w, h, int(rng.integers(k0, k1 + 1)), not args.clean)
                 if args.photo:
-                    img, colour = photo_of(sc, np.random.default_rng([args.seed, len(times)]))
+                    img, colour = photo_of(sc, np.random.default_rng([args.seed, len(times)]),
+                                           args.mixed)
                 t0 = time.perf_counter()
                 paths = trace_image(img, colour) if args.photo else trace_mask(sc.mask)
                 times.append((time.perf_counter() - t0) * 1e3)

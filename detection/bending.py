@@ -91,9 +91,10 @@ def off_mask(dt: npt.NDArray[np.float32], a0: FloatArray, h0: FloatArray, a1: Fl
     return 1.0 - on_mask_share(dt, pts) if len(pts) else 0.0
 
 
-def on_mask_share(dt: npt.NDArray[np.float32], pts: FloatArray) -> float:
+def on_mask_share(dt: npt.NDArray[np.float32] | npt.NDArray[np.bool_], pts: FloatArray) -> float:
     """Return the share (0-1) of (K, 2) rc points (K > 0) on the mask, whose (H, W) distance
-    transform ``dt`` is 0 on the background; points outside the image take the nearest pixel."""
+    transform ``dt`` (or the bool mask itself) is 0 on the background; points outside the image
+    take the nearest pixel."""
     r = np.clip(np.rint(pts[:, 0]).astype(np.int64), 0, dt.shape[0] - 1)
     c = np.clip(np.rint(pts[:, 1]).astype(np.int64), 0, dt.shape[1] - 1)
     return float(np.mean(dt[r, c] > 0))

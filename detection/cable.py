@@ -22,6 +22,7 @@ from data.types import Failure, FailureReason
 from detection.contrast import segment_by_contrast
 from detection.pieces import (
     HULL_RATIO,
+    SQUARE3,
     BoolArray,
     Parts,
     UInt8Array,
@@ -308,13 +309,15 @@ def colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
 
 
 def with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int, int, int],
-               mask: BoolArray, min_area: int, max_gain: float | None = None) -> BoolArray:
+               mask: BoolArray, min_area: int, max_gain: float | None = None,
+               reach_px: int = 0) -> BoolArray:
     """Return a class's mask grown by its loose window (shaded, glossy stretches).
 
     The loose pieces are kept where they touch the strict mask, looked for in its bounding
     box grown by ``_GROW_MARGIN_PX`` only. White and grey are not grown: the board is of those.
     A growth to more than ``max_gain`` times the mask is the background's colour, not
-    shading: then the mask as it is (None: any growth).
+    shading: then the mask as it is (None: any growth). ``reach_px`` > 0: only loose pixels
+    this close to the mask are taken (a cable's shaded rim, not a table of a nearby hue).
     """
     if cls in (CableColor.WHITE, CableColor.GREY):
         return mask
@@ -323,6 +326,8 @@ def with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int
         return mask
     loose = clean_parts(cv2.bitwise_and(class_mask(hsv[win], cls, True),
                                         allowed[win]).view(np.bool_), min_area).mask()
+    if reach_px > 0:
+        loose &= cv2.dilate(mask[win].view(np.uint8), SQUARE3, iterations=reach_px) > 0
     out = mask.copy()
     out[win] = grow(mask[win], loose)
     if max_gain is not None and np.count_nonzero(out) > max_gain * np.count_nonzero(mask):

@@ -104,10 +104,12 @@ def _gap_cost(pa: FloatArray, da: FloatArray, pb: FloatArray, db: FloatArray, sl
 
 def bridge(pieces: list[Strand], g: SkeletonGraph, *, max_gap_px: float,
            max_gap_angle_deg: float, fit_factor: float,
-           gap_over_mask: bool) -> list[Strand]:
+           gap_over_mask: bool, cover: npt.NDArray[np.bool_] | None = None) -> list[Strand]:
     """Join path ends that line up across gaps up to ``max_gap_px``, least bending first.
 
     The keywords are those of ``trace.TraceParams``; closed paths are passed on as they are.
+    ``cover``: (H, W) bool, the mask and the pixels that may hide a cable; with it a gap's
+    stretch over them does not count (as ``gap_over_mask`` the mask's).
     """
     open_idx = [i for i, pc in enumerate(pieces) if not pc.closed]
     if len(open_idx) < 2 or max_gap_px <= 0:
@@ -128,8 +130,9 @@ def bridge(pieces: list[Strand], g: SkeletonGraph, *, max_gap_px: float,
         if ia == ib:
             continue
         hidden = trim[ia] + trim[ib]
-        if gap_over_mask and _angle(da, -db) <= 2.0 * max_turn:  # else no bridge anyway
-            hidden = max(hidden, _on_mask(g.dt, pa, pb))
+        if (gap_over_mask or cover is not None) and _angle(da, -db) <= 2.0 * max_turn:
+            # (else no bridge anyway)
+            hidden = max(hidden, _on_mask(g.dt if cover is None else cover, pa, pb))
         cost = _gap_cost(pa, da, pb, db, ha + hb, max_gap_px, max_turn, hidden)
         if cost is not None:
             cands.append((cost, float(np.hypot(*(pb - pa))), ia, wa, ib, wb))
@@ -195,10 +198,11 @@ def bridge(pieces: list[Strand], g: SkeletonGraph, *, max_gap_px: float,
     return out
 
 
-def _on_mask(dt: npt.NDArray[np.float32], a: FloatArray, b: FloatArray) -> float:
+def _on_mask(dt: npt.NDArray[np.float32] | npt.NDArray[np.bool_], a: FloatArray,
+             b: FloatArray) -> float:
     """Return the length (px) of the straight segment from rc ``a`` to rc ``b`` on the mask.
 
-    ``dt`` is the mask's (H, W) distance transform, 0 on the background.
+    ``dt`` is the mask's (H, W) distance transform, 0 on the background, or the mask itself.
     """
     length = float(np.hypot(*(b - a)))
     t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length)) + 1))[:, None]

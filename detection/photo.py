@@ -2,8 +2,9 @@
 
 A named colour traces that colour's cables. ``auto`` segments and traces each colour class
 whose pixels are cable-shaped on its own (a crossing of two colours is then no crossing for
-the tracer), and the cable-shaped pixels elsewhere whose colour stands out of the
-background (a cable of the table's own hue, or of no class).
+the tracer; a cable under others of other colours is bridged across them, and found even
+when they cut it into short pieces), and the cable-shaped pixels elsewhere whose colour
+stands out of the background (a cable of the table's own hue, or of no class).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from data.types import Centreline
 from detection.cable import (
     CableColor,
     bgr_image,
+    class_mask,
     colour_candidates,
     hsv_image,
     parse_color,
@@ -32,6 +34,9 @@ from detection.pieces import (
 )
 from detection.trace import trace_mask
 
+#: A colour class: a named one or (b, g, r).
+Colour = CableColor | tuple[int, int, int]
+
 #: ``trace_image`` traces a photo larger than ``WORK_SIDE_PX`` shrunk to it (an 11 MP photo
 #: took 4-6 s), unless its cables would be thinner than this there (pixels; thinner ones
 #: were lost): then at the size where they are this wide, at most the photo's own.
@@ -44,6 +49,9 @@ MAX_WIDTH_FRAC = 0.12
 #: times its strict pixels is the table's colour, not shading (red or yellow on brown wood:
 #: bench/trace.py --photo 640x480 seeds 0 / 1, 152 / 140 -> 168 / 153 of 313 / 319 cables).
 LOOSE_GAIN = 2.0
+#: ... and only its pixels this close (px) to the strict ones: a shaded rim, not a table of a
+#: nearby hue.
+RIM_REACH_PX = LIT_REACH_PX
 #: A photo's cable is hollow at a hull of this many times its area (``pieces.cable_like``'s
 #: 2.0 is for a board with holes; a thick cable in a close-up has a hull of 1.5-2: seeds
 #: 0 / 1 with LOOSE_GAIN, 168 / 153 -> 170 / 158).
@@ -57,6 +65,8 @@ _PIECE_ASPECT = 2.0
 _MIN_SHARE = 0.5
 #: ... and in at most this many pieces (wood grain's streaks are cable-shaped too).
 _MAX_PIECES = 20
+#: A class of short pieces is a cable cut by others when this share of them touch those.
+_CUT_TOUCH = 0.8
 
 
 def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
@@ -112,18 +122,37 @@ def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
     # The mask tracer's own settings: the board pipeline's (``PHOTO_MASKS``: smoothed edges,
     # more holes filled) closed the gaps between close cables (bench/trace.py --photo,
     # 640x480 seeds 0-4: 806 -> 914 of 1,602; smoothing -29 and hole filling -31 of it on
-    # seeds 0 and 1)
-    paths = [p for m in masks for p in trace_mask(m)]
+    # seeds 0 and 1). A cable of one colour under one of another is cut in two in its
+    # colour's mask: the others' cables (and their rims) may hide it.
+    paths = [p for i, m in enumerate(masks)
+             for p in trace_mask(m, hidden=_others(masks, i) if len(masks) > 1 else None)]
     area = sum(int(np.count_nonzero(m)) for m in masks)
     return paths, area / max(1e-9, sum(p.length_px for p in paths))
 
 
-def _class_masks(img: UInt8Array, target: CableColor | tuple[int, int, int]) -> list[BoolArray]:
+def _grown(hsv: UInt8Array, allowed: UInt8Array, cls: Colour, mask: BoolArray,
+           min_area: int) -> BoolArray:
+    """Return a class's mask grown by its loose window only where that is the cable's rim.
+
+    Only loose pixels within ``RIM_REACH_PX`` of the mask (a shaded rim, not a table of a
+    nearby hue), and not at all when the growth takes in more than ``LOOSE_GAIN`` times it.
+    """
+    return with_loose(hsv, allowed, cls, mask, min_area, LOOSE_GAIN, RIM_REACH_PX)
+
+
+def _others(masks: list[BoolArray], i: int) -> BoolArray:
+    """Return the pixels of every mask but the i-th, grown by their rims."""
+    union = np.logical_or.reduce([m for k, m in enumerate(masks) if k != i]).view(np.uint8)
+    out: BoolArray = cv2.dilate(union, SQUARE3, iterations=LIT_REACH_PX) > 0
+    return out
+
+
+def _class_masks(img: UInt8Array, target: Colour) -> list[BoolArray]:
     """Return the mask of a named colour's cables in a photo (none or one)."""
     hsv, allowed, min_area, min_len, max_width = _setting(img)
     cands = colour_candidates(hsv, allowed, target, min_area, min_len, 6.0, max_width, None,
                               PHOTO_HULL_RATIO)
-    return [with_loose(hsv, allowed, c.cls, c.mask, min_area, LOOSE_GAIN) for c in cands[:1]]
+    return [_grown(hsv, allowed, c.cls, c.mask, min_area) for c in cands[:1]]
 
 
 def _auto_masks(img: UInt8Array) -> list[BoolArray]:
@@ -148,7 +177,10 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
         # ``_PIECE_ASPECT`` times as long are kept.
         m, _ = cable_like(c.parts, min_len, 6.0, max_width, _PIECE_ASPECT,
                           extra_length_px=0.0, min_hull_ratio=PHOTO_HULL_RATIO)
-        out.append(with_loose(hsv, allowed, c.cls, m, min_area, LOOSE_GAIN))
+        out.append(_grown(hsv, allowed, c.cls, m, min_area))
+    taken = {c.cls for c in colours if c.score >= AUTO_SHARE * colours[0].score}
+    out += [_grown(hsv, allowed, cls, m, min_area)
+            for cls, m in _cut_classes(hsv, allowed, taken, out, min_area, min_len, max_width)]
     rest = standout_mask(img)
     if out:
         # the found cables' pixels, their anti-aliased rims and cast shadows
@@ -159,6 +191,36 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
     share = int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(rest)))
     return [*out, m] if score > 0 and share >= _MIN_SHARE and _pieces(m) <= _MAX_PIECES \
         else out
+
+
+def _cut_classes(hsv: UInt8Array, allowed: UInt8Array, taken: set[Colour],
+                 found: list[BoolArray], min_area: int, min_len: float, max_width: float
+                 ) -> list[tuple[CableColor, BoolArray]]:
+    """Return the colour classes of cables cut into short pieces by the ``found`` ones.
+
+    A cable under several others of other colours is, in its class, a row of pieces a few
+    widths long: none is long enough alone. A class not ``taken`` counts when its pieces at
+    least ``_PIECE_ASPECT`` times as long as wide hold most of its pixels (``_MIN_SHARE``),
+    come to ``min_len`` in all, and nearly all (``_CUT_TOUCH``) end at a found cable.
+    """
+    if not found:
+        return []
+    near = cv2.dilate(np.logical_or.reduce(found).view(np.uint8), SQUARE3,
+                      iterations=LIT_REACH_PX)
+    out: list[tuple[CableColor, BoolArray]] = []
+    for cls in CableColor:
+        if cls in taken or cls is CableColor.GREY:
+            continue
+        raw = cv2.bitwise_and(class_mask(hsv, cls, False), allowed).view(np.bool_)
+        m, score = cable_like(clean_parts(raw, min_area), min_len, _PIECE_ASPECT, max_width,
+                              extra_length_px=0.0, min_hull_ratio=PHOTO_HULL_RATIO)
+        if score < min_len or np.count_nonzero(m) < _MIN_SHARE * np.count_nonzero(raw):
+            continue
+        n, labels = cv2.connectedComponents(m.view(np.uint8), connectivity=8)
+        touching = np.unique(labels[(near > 0) & m])
+        if n - 1 <= _MAX_PIECES and np.count_nonzero(touching) >= _CUT_TOUCH * (n - 1):
+            out.append((cls, m))
+    return out
 
 
 def _setting(img: UInt8Array) -> tuple[UInt8Array, UInt8Array, int, float, float]:

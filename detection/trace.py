@@ -153,6 +153,7 @@ def trace_mask(
     merge_factor: float = 6.0,
     min_length_px: float = 10.0,
     params: TraceParams | None = None,
+    hidden: npt.NDArray[np.bool_] | None = None,
 ) -> list[Centreline]:
     """Trace every cable in a binary mask into ordered centrelines, longest first.
 
@@ -161,6 +162,8 @@ def trace_mask(
         max_gap_px, max_gap_angle_deg, spur_factor, merge_factor, min_length_px: see
             ``TraceParams``; ignored when ``params`` is given.
         params: all tuning at once.
+        hidden: (H, W) bool pixels that may hide a cable (another cable over it, of another
+            colour): a gap's stretch over them does not count in its length.
 
     Returns:
         One centreline per cable, ``points_px`` (N, 2) float64 pixel (x, y), ``points_mm``
@@ -189,8 +192,10 @@ def trace_mask(
     pieces = _assemble(g, p)
     if p.v_split:
         pieces = split_vs(pieces, g)
+    cover = None if hidden is None else (clean | cv2.copyMakeBorder(
+        np.asarray(hidden, np.uint8), pad, pad, pad, pad, cv2.BORDER_REPLICATE).view(np.bool_))
     pieces = bridge(pieces, g, max_gap_px=p.max_gap_px, max_gap_angle_deg=p.max_gap_angle_deg,
-                    fit_factor=p.fit_factor, gap_over_mask=p.gap_over_mask)
+                    fit_factor=p.fit_factor, gap_over_mask=p.gap_over_mask, cover=cover)
     out = []
     for pc in pieces:
         if not pc.closed:

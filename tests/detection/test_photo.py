@@ -201,3 +201,32 @@ def test_a_short_thick_cable_with_a_loop_is_no_blob() -> None:
     assert len(paths) == 1
     d, _ = cKDTree(paths[0].points_px).query(c[c[:, 0] >= 0])
     assert float(np.percentile(d, 97)) < 6.0
+
+
+def test_a_cable_under_a_wide_one_of_another_colour_is_one_path() -> None:
+    # The blue cable, 44 px wide, crosses over the red one at about 30 degrees: red's own
+    # mask is cut by a gap of about 90 px, longer than the tracer bridges over background;
+    # blue's pixels may hide it.
+    img = _table((150, 150, 150))
+    red = np.stack([40 + 560 * T, 240 + 30 * np.sin(2 * np.pi * T)], axis=1)
+    blue = np.stack([60 + 520 * T, 90 + 300 * T], axis=1)
+    draw(img, red, RED, width=12)
+    draw(img, blue, BLUE, width=44)
+    paths = [p.points_px for p in trace_image(img, "auto")]
+    assert len(paths) == 2
+    assert _covers(paths, red)
+
+
+def test_a_cable_cut_short_by_four_others_over_it_is_found() -> None:
+    # The green cable lies under four cables of other colours, 90 px apart: in its colour
+    # class it is five pieces at most 5 widths long, none cable-like alone.
+    img = _table((150, 150, 150))
+    green = np.stack([320 + 20 * np.sin(3 * T), 480 * T], axis=1)
+    over = [np.stack([40 + 560 * T, y + 15 * np.sin(4 * T)], axis=1)
+            for y in (95, 185, 275, 365)]
+    draw(img, green, (40, 150, 40), width=20)
+    for c, bgr in zip(over, [RED, BLUE, (30, 170, 230), (150, 50, 140)], strict=True):
+        draw(img, c, bgr, width=24)
+    paths = [p.points_px for p in trace_image(img, "auto")]
+    assert len(paths) == 5
+    assert _covers(paths, green)
