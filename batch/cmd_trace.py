@@ -16,7 +16,7 @@ import numpy.typing as npt
 from data.errors import InputError
 from data.types import Centreline
 from detection.cable import parse_color
-from detection.photo import trace_image, trace_large_mask
+from detection.photo import trace_image, trace_instances
 
 #: Exit status when some of several images could not be read (as ``batch run``'s).
 EXIT_SOME_FAILED = 3
@@ -32,7 +32,8 @@ def register(subparsers: Any) -> None:  # argparse's _SubParsersAction is privat
                         "document per line, each with its \"image\"")
     p.add_argument("--mask", action="store_true",
                    help="the image is a mask (binary, grey, label map or colour instances; "
-                        "bright or nonzero is cable, the minority class if it covers most)")
+                        "bright or nonzero is cable, the minority class if it covers most; "
+                        "instances are traced one by one)")
     p.add_argument("--color", default="auto",
                    help="cable colour for photos: auto, a name (red, blue, ...) or #rrggbb")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
@@ -45,14 +46,26 @@ def register(subparsers: Any) -> None:  # argparse's _SubParsersAction is privat
 LABEL_MAP_MAX = 64
 
 
-def read_mask(path: Path) -> npt.NDArray[np.bool_]:
-    """Read an image file as a (H, W) bool mask of cable pixels.
+#: An instance colour holds at least this share of a colour mask's cable pixels ...
+INSTANCE_SHARE = 0.02
+#: ... and a mask is a map of instances when two or more of them hold this share together
+#: (an anti-aliased or JPEG-compressed mask spreads over many values: it is one mask).
+INSTANCES_COVER = 0.97
+#: Two instance colours differ by at least this in some channel.
+INSTANCE_STEP = 64
 
-    Accepted: binary and grey masks (bright is cable; anti-aliased or JPEG edges are cut at
-    half the brightest value), 0/1 masks and instance label maps (nonzero is cable), colour
-    instance masks (any channel lit is cable), 8 or 16 bits, and masks with an alpha channel
-    (the alpha is the mask when it varies). Cables are thin: when the selected pixels cover
-    more than half the image, the mask is taken as drawn dark on light and inverted.
+
+def read_labels(path: Path) -> npt.NDArray[np.int32]:
+    """Read an image file as a (H, W) int32 label map: 0 background, 1, 2, ... its cables.
+
+    A label map (0 and two or more ids below ``LABEL_MAP_MAX``) gives one label per id; a colour
+    instance mask (a few exact colours on black) one per colour holding ``INSTANCE_SHARE`` of
+    the cable pixels, when two or more together hold ``INSTANCES_COVER`` (the rest, their edges,
+    is dropped). Any other mask is one label, 1: binary and grey masks (bright is cable;
+    anti-aliased or JPEG edges are cut at half the brightest value), 0/1 masks, colour masks
+    (any channel lit is cable), 8 or 16 bits, and masks with an alpha channel (the alpha is the
+    mask when it varies). Cables are thin: when the selected pixels cover more than half the
+    image, the mask is taken as drawn dark on light and inverted.
 
     Raises:
         InputError: when the file cannot be read as an image.
@@ -60,13 +73,51 @@ def read_mask(path: Path) -> npt.NDArray[np.bool_]:
     img = _decode(path, cv2.IMREAD_UNCHANGED)
     if img.ndim == 3:
         alpha = img[:, :, 3] if img.shape[2] == 4 else None
-        img = alpha if alpha is not None and alpha.min() != alpha.max() else \
-            img[:, :, :3].max(axis=2)
+        if alpha is not None and alpha.min() != alpha.max():
+            img = alpha
+        else:
+            bgr = img[:, :, :3].astype(np.int64)
+            labels = _instances(bgr[:, :, 0] | bgr[:, :, 1] << 16 | bgr[:, :, 2] << 32, 16)
+            if labels is not None:
+                return labels
+            img = img[:, :, :3].max(axis=2)
+    elif img.max(initial=0) < LABEL_MAP_MAX:  # ids; a grey mask's levels are no instances
+        labels = _instances(img, 0)
+        if labels is not None:
+            return labels
     top = float(img.max()) if img.size else 0.0
     mask: npt.NDArray[np.bool_] = img > 0 if top < LABEL_MAP_MAX else img > top / 2
     if 2 * np.count_nonzero(mask) > mask.size:
         mask = ~mask
-    return mask
+    return mask.astype(np.int32)
+
+
+def _instances(values: npt.NDArray[np.integer],
+               shift: int) -> npt.NDArray[np.int32] | None:
+    """Return the label map of a (H, W) image of instance values (0 background), or None.
+
+    ``shift`` 0: the values are ids, each an instance. ``shift`` > 0: they are colours packed
+    ``shift`` bits a channel; an instance's colour holds ``INSTANCE_SHARE`` of the cable
+    pixels, together they hold ``INSTANCES_COVER``, and any two differ by ``INSTANCE_STEP``
+    in some channel (an anti-aliased or compressed mask's many near-equal colours are one).
+    """
+    vals, counts = np.unique(values[values != 0], return_counts=True)
+    main = vals
+    if shift:
+        big = counts >= INSTANCE_SHARE * counts.sum()
+        main = vals[big]
+        if counts[big].sum() < INSTANCES_COVER * counts.sum():
+            return None
+        ch = np.stack([(main >> (shift * k)) & ((1 << shift) - 1) for k in range(3)], axis=1)
+        step = np.abs(ch[:, None, :] - ch[None, :, :]).max(axis=2)
+        if (step[np.triu_indices(len(main), 1)] < INSTANCE_STEP).any():
+            return None
+    if len(main) < 2:
+        return None
+    lut = np.searchsorted(main, values)
+    found = (lut < len(main)) & (main[np.minimum(lut, len(main) - 1)] == values)
+    out: npt.NDArray[np.int32] = np.where(found, lut + 1, 0).astype(np.int32)
+    return out
 
 
 def read_photo(path: Path) -> npt.NDArray[np.uint8]:
@@ -146,9 +197,9 @@ def run(args: argparse.Namespace) -> int:
 def _trace(image: Path, mask: bool, color: str) -> tuple[list[Centreline], float]:
     """Return one image's paths and the time (ms) tracing them took, decoding aside."""
     if mask:
-        m = read_mask(image)
+        labels = read_labels(image)
         t0 = time.perf_counter()
-        paths = trace_large_mask(m)
+        paths = trace_instances(labels)
     else:
         img = read_photo(image)
         t0 = time.perf_counter()

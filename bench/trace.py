@@ -13,7 +13,8 @@ per group (1 cable, 2-3, 4-5), per bucket of the mask's mean cable width, per bu
 crossing angle between two cables (a crossing is right when both its cables are), with the
 median and 90th-percentile ms per mask.
 
-    python bench/trace.py [--n 40] [--seed 0] [--sizes WxH,...] [--clean | --photo [--mixed]]
+    python bench/trace.py [--n 40] [--seed 0] [--sizes WxH,...]
+                          [--clean | --photo [--mixed] | --instances]
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 trace_mask = importlib.import_module("detection.trace").trace_mask
 trace_image = importlib.import_module("detection.photo").trace_image
+trace_instances = importlib.import_module("detection.photo").trace_instances
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -235,6 +237,14 @@ def photo_of(sc: Scene, rng: np.random.Generator,
     return out.astype(np.uint8), name
 
 
+def labels_of(sc: Scene) -> npt.NDArray[np.int32]:
+    """Return a scene's cables as a label map: cable k is k + 1, each over the ones before."""
+    out = np.zeros(sc.mask.shape, np.int32)
+    for k, (c, cw) in enumerate(zip(sc.cables, sc.widths, strict=True)):
+        cv2.polylines(out, [np.round(c).astype(np.int32)], False, k + 1, round(cw), cv2.LINE_8)
+    return out
+
+
 def covered(curve: FloatArray, path: FloatArray, tol: float) -> bool:
     there = np.mean(cKDTree(curve).query(path)[0] <= tol)
     back = np.mean(cKDTree(path).query(curve)[0] <= tol)
@@ -253,6 +263,9 @@ def main() -> None:
                          "from the photo with that colour's name (detection.photo)")
     ap.add_argument("--mixed", action="store_true",
                     help="with --photo: each cable of another colour, traced with 'auto'")
+    ap.add_argument("--instances", action="store_true",
+                    help="the same cables as a label map (one id per cable, each over the "
+                         "ones before), traced instance by instance (detection.photo)")
     args = ap.parse_args()
     trace_mask(np.pad(np.ones((5, 40), np.uint8), 10))  # warm-up (imports, caches)
     out: dict[str, object] = {}
@@ -271,8 +284,14 @@ def main() -> None:
                 if args.photo:
                     img, colour = photo_of(sc, np.random.default_rng([args.seed, len(times)]),
                                            args.mixed)
+                labels = labels_of(sc) if args.instances else None
                 t0 = time.perf_counter()
-                paths = trace_image(img, colour) if args.photo else trace_mask(sc.mask)
+                if args.photo:
+                    paths = trace_image(img, colour)
+                elif labels is not None:
+                    paths = trace_instances(labels)
+                else:
+                    paths = trace_mask(sc.mask)
                 times.append((time.perf_counter() - t0) * 1e3)
                 ok = [any(covered(c, p.points_px, max(3.0, cw / 2)) for p in paths)
                       for c, cw in zip(sc.cables, sc.widths, strict=True)]

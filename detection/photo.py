@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import numpy.typing as npt
 
 from data.types import Centreline
 from detection.cable import (
@@ -93,11 +94,12 @@ def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
     return sorted(paths, key=lambda p: -p.length_px)
 
 
-def trace_large_mask(mask: BoolArray) -> list[Centreline]:
+def trace_large_mask(mask: BoolArray, hidden: BoolArray | None = None) -> list[Centreline]:
     """Trace every cable in a (H, W) bool mask of any size, longest first, in its pixels.
 
     A mask larger than ``WORK_SIDE_PX`` is traced shrunk towards it, no further than keeps
     its cables ``THIN_PX`` wide (their mean width: twice the area over the outline's length).
+    ``hidden``: (H, W) bool pixels that may hide a cable (``trace_mask``'s).
     """
     m = np.asarray(mask) != 0
     side = max(m.shape)
@@ -107,11 +109,32 @@ def trace_large_mask(mask: BoolArray) -> list[Centreline]:
         width = 2.0 * np.count_nonzero(m) / max(1.0, sum(len(c) for c in outline))
         k = min(1.0, max(WORK_SIDE_PX / side, THIN_PX / width))
     if k > 0.99:
-        return trace_mask(m)
-    small = cv2.resize(m.view(np.uint8) * np.uint8(255), (round(m.shape[1] * k),
-                       round(m.shape[0] * k)), interpolation=cv2.INTER_AREA) > 127
+        return trace_mask(m, hidden=hidden)
+    size = (round(m.shape[1] * k), round(m.shape[0] * k))
+    small = cv2.resize(m.view(np.uint8) * np.uint8(255), size, interpolation=cv2.INTER_AREA) > 127
+    hid = None if hidden is None else cv2.resize(
+        np.asarray(hidden, np.uint8), size, interpolation=cv2.INTER_AREA) > 0
     s = m.shape[1] / small.shape[1]
-    return [frame_centreline(p, s) for p in trace_mask(small)]
+    return [frame_centreline(p, s) for p in trace_mask(small, hidden=hid)]
+
+
+def trace_instances(labels: npt.NDArray[np.integer]) -> list[Centreline]:
+    """Trace each instance of a (H, W) label map (0 background) on its own, longest first.
+
+    A cable under another is cut in two in its own instance: the other instances (grown by
+    2 px, their anti-aliased edges) are pixels that may hide it. One instance or none: the
+    mask's cables are traced together (``trace_large_mask``).
+    """
+    ids = [int(v) for v in np.unique(labels) if v != 0]
+    if len(ids) < 2:
+        return trace_large_mask(labels != 0)
+    cable = labels != 0
+    paths = []
+    for v in ids:
+        m = labels == v
+        others = cv2.dilate((cable & ~m).view(np.uint8), SQUARE3, iterations=2) > 0
+        paths += trace_large_mask(m, hidden=others)
+    return sorted(paths, key=lambda p: -p.length_px)
 
 
 def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:

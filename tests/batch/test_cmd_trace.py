@@ -151,3 +151,42 @@ def test_bad_colour_is_an_error(tmp_path: Path, capsys: pytest.CaptureFixture[st
     path = write(tmp_path / "photo.png", np.zeros((50, 60, 3), np.uint8))
     assert main(["trace", str(path), "--color", "mauve"]) == 2
     assert "'mauve'" in capsys.readouterr().err
+
+
+def _side_by_side(values: tuple[object, object], shape: tuple[int, ...]
+                  ) -> tuple[npt.NDArray[np.generic], list[FloatArray]]:
+    """Two 12 px cables that meet, lie touching side by side for 200 px and part again."""
+    img = np.zeros(shape, np.uint8)
+    x = 40 + 560 * T
+    a = np.stack([x, 240 - 120 * np.clip((220 - x) / 180, 0, 1) + 6 + 0 * x], axis=1)
+    b = np.stack([x, 240 + 120 * np.clip((x - 420) / 180, 0, 1) - 6
+                  + 120 * np.clip((220 - x) / 180, 0, 1)], axis=1)
+    for c, v in zip((a, b), values, strict=True):
+        cv2.polylines(img, [np.round(c).astype(np.int32)], False, v, 12)
+    return img, [a, b]
+
+
+@pytest.mark.parametrize("encoding", ["label map", "colour instances"])
+def test_mask_instances_are_traced_one_by_one(
+        encoding: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Lying touching side by side, the two cables are one band in their union, which no
+    # tracer separates; their labels (or colours) do.
+    values, shape = (((1, 2), (480, 640)) if encoding == "label map"
+                     else (((0, 200, 255), (255, 120, 0)), (480, 640, 3)))
+    img, cables = _side_by_side(values, shape)
+    path = write(tmp_path / "mask.png", img)
+    assert main(["trace", str(path), "--mask", "--json"]) == 0
+    paths = [np.asarray(p["points_px"]) for p in json.loads(capsys.readouterr().out)["paths"]]
+    assert len(paths) == 2
+    assert all(_follows(paths, c) for c in cables)
+    # traced as one mask, the band is not split right
+    binary = (np.asarray(img).reshape(480, 640, -1).max(axis=2) > 0).astype(np.uint8) * 255
+    assert main(["trace", str(write(tmp_path / "binary.png", binary)), "--mask", "--json"]) == 0
+    union = [np.asarray(p["points_px"]) for p in json.loads(capsys.readouterr().out)["paths"]]
+    assert not all(_follows(union, c) for c in cables)
+
+
+def _follows(paths: list[FloatArray], c: FloatArray) -> bool:
+    """Whether one path runs along the curve from end to end (within 6 px, its kinks cut)."""
+    return any(cKDTree(c).query(p)[0].max() < 6.0 and cKDTree(p).query(c)[0].max() < 8.0
+               for p in paths)
