@@ -162,8 +162,9 @@ def trace_mask(
         max_gap_px, max_gap_angle_deg, spur_factor, merge_factor, min_length_px: see
             ``TraceParams``; ignored when ``params`` is given.
         params: all tuning at once.
-        hidden: (H, W) bool pixels that may hide a cable (another cable over it, of another
-            colour): a gap's stretch over them does not count in its length.
+        hidden: (H, W) bool pixels that may hide a cable (another cable over it: another
+            colour's, another instance's): a gap's stretch over them does not count in its
+            length.
 
     Returns:
         One centreline per cable, ``points_px`` (N, 2) float64 pixel (x, y), ``points_mm``
@@ -172,6 +173,9 @@ def trace_mask(
     m = np.asarray(mask)
     if m.ndim != 2:
         msg = f"mask must be (H, W), got shape {m.shape!r}"
+        raise ValueError(msg)
+    if hidden is not None and np.shape(hidden) != m.shape:
+        msg = f"hidden must have the mask's shape {m.shape!r}, got {np.shape(hidden)!r}"
         raise ValueError(msg)
     p = params or TraceParams(max_gap_px=max_gap_px, max_gap_angle_deg=max_gap_angle_deg,
                               spur_factor=spur_factor, merge_factor=merge_factor,

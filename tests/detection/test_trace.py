@@ -827,3 +827,8 @@ def test_two_thick_cables_kissing_side_by_side_are_not_crossed(bow: float) -> No
     a = line(60, 240 - sep / 2, 580, 240 - sep / 2, bow=bow)
     b = line(60, 240 + sep / 2, 580, 240 + sep / 2, bow=-bow)
     assert_one_each(trace_mask(render([a, b], width)), [a, b], width / 2)
+
+
+def test_hidden_pixels_must_match_the_mask() -> None:
+    with pytest.raises(ValueError, match=r"hidden must have the mask's shape \(20, 30\)"):
+        trace_mask(np.zeros((20, 30), bool), hidden=np.zeros((20, 31), bool))
