@@ -12,6 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import numpy.typing as npt
+from scipy.spatial import cKDTree
 
 from data.types import Centreline
 from detection.cable import (
@@ -133,8 +134,31 @@ def trace_instances(labels: npt.NDArray[np.integer]) -> list[Centreline]:
     for v in ids:
         m = labels == v
         others = cv2.dilate((cable & ~m).view(np.uint8), SQUARE3, iterations=2) > 0
-        paths += trace_large_mask(m, hidden=others)
+        paths += _unrepeated(trace_large_mask(m, hidden=others), m)
     return sorted(paths, key=lambda p: -p.length_px)
+
+
+def _unrepeated(paths: list[Centreline], mask: BoolArray) -> list[Centreline]:
+    """Return one cable's paths (longest first) less those lying along a longer one.
+
+    A piece of an instance between two cables over it may come out both in the bridged path
+    and on its own: within the cable's width of a longer path everywhere, it is that one.
+    """
+    if len(paths) < 2:
+        return paths
+    dt = cv2.distanceTransform(mask.view(np.uint8), cv2.DIST_L2, 3)
+    width = 2.0 * float(np.percentile(dt[dt > 0], 95)) if dt.any() else 1.0
+    kept: list[Centreline] = []
+    for p in paths:
+        if not any(_within(p.points_px, q.points_px, width) for q in kept):
+            kept.append(p)
+    return kept
+
+
+def _within(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64], tol: float) -> bool:
+    """Return whether every (x, y) point of polyline ``a`` lies within ``tol`` of b's."""
+    d, _ = cKDTree(b).query(a, distance_upper_bound=tol)
+    return bool(np.isfinite(d).all())
 
 
 def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
