@@ -40,9 +40,11 @@ def register(subparsers: Any) -> None:  # argparse's _SubParsersAction is privat
     p.set_defaults(func=run)
 
 
-#: A mask whose brightest value is below this is a label map (0/1, or instance ids 1, 2, ...):
-#: every nonzero pixel is cable. Above it, a grey mask (anti-aliased or JPEG-compressed):
-#: cable is brighter than half the brightest value.
+#: An 8-bit mask whose brightest value is below this is a label map (0/1, or instance ids 1,
+#: 2, ...): every nonzero pixel is cable. Above it, a grey mask (anti-aliased or
+#: JPEG-compressed): cable is brighter than half the brightest value. A 16-bit mask is a grey
+#: one when its brightest value is 65535 or all its values are 8-bit ones scaled (multiples
+#: of 257), else a label map (instance ids may pass 255 there).
 LABEL_MAP_MAX = 64
 
 
@@ -81,15 +83,23 @@ def read_labels(path: Path) -> npt.NDArray[np.int32]:
             if labels is not None:
                 return labels
             img = img[:, :, :3].max(axis=2)
-    elif img.max(initial=0) < LABEL_MAP_MAX:  # ids; a grey mask's levels are no instances
+    elif _is_id_map(img):  # a grey mask's levels are no instances
         labels = _instances(img, 0)
         if labels is not None:
             return labels
     top = float(img.max()) if img.size else 0.0
-    mask: npt.NDArray[np.bool_] = img > 0 if top < LABEL_MAP_MAX else img > top / 2
+    mask: npt.NDArray[np.bool_] = img > 0 if _is_id_map(img) else img > top / 2
     if 2 * np.count_nonzero(mask) > mask.size:
         mask = ~mask
     return mask.astype(np.int32)
+
+
+def _is_id_map(img: npt.NDArray[np.integer]) -> bool:
+    """Return whether a (H, W) mask holds ids (0/1, instance ids), not grey levels."""
+    top = int(img.max(initial=0))
+    if img.dtype != np.uint16:
+        return top < LABEL_MAP_MAX
+    return top < LABEL_MAP_MAX or (top < 65535 and bool((img % 257).any()))
 
 
 def _instances(values: npt.NDArray[np.integer],
