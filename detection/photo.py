@@ -215,17 +215,18 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
     # A class whose pixels are mostly not cable-shaped, or in many pieces, is a texture's
     cands = [c for c in cands if c.share >= _MIN_SHARE and _pieces(c.mask) <= _MAX_PIECES]
     colours = [c for c in cands if c.cls is not CableColor.GREY] or cands[:1]
-    out = []
+    out: list[BoolArray] = []
+    taken: set[Colour] = set()
     for c in colours:
         if c.score < AUTO_SHARE * colours[0].score:
             continue
+        taken.add(c.cls)
         # A cable's stretch between two cables crossing over it is a short piece of its
         # own: once the class is a cable's, its pieces as wide and at least
         # ``_PIECE_ASPECT`` times as long are kept.
         m, _ = cable_like(c.parts, min_len, 6.0, max_width, _PIECE_ASPECT,
                           extra_length_px=0.0, min_hull_ratio=PHOTO_HULL_RATIO)
         out.append(_grown(hsv, allowed, c.cls, m, min_area))
-    taken = {c.cls for c in colours if c.score >= AUTO_SHARE * colours[0].score}
     out += [_grown(hsv, allowed, cls, m, min_area)
             for cls, m in _cut_classes(hsv, allowed, taken, out, min_area, min_len, max_width)]
     rest = standout_mask(img)
