@@ -54,9 +54,9 @@ LOOSE_GAIN = 2.0
 #: ... and only its pixels this close (px) to the strict ones: a shaded rim, not a table of a
 #: nearby hue.
 RIM_REACH_PX = LIT_REACH_PX
-#: A photo's cable is hollow at a hull of this many times its area (``pieces.cable_like``'s
-#: 2.0 is for a board with holes; a thick cable in a close-up has a hull of 1.5-2: seeds
-#: 0 / 1 with LOOSE_GAIN, 168 / 153 -> 170 / 158).
+#: A photo's cable with at most ``pieces.LOOP_HOLES`` holes is hollow at a hull of this many
+#: times its area (``pieces.HULL_RATIO``, 2.0, is for a board with holes; a thick cable in a
+#: close-up has a hull of 1.5-2: seeds 0 / 1 with LOOSE_GAIN, 168 / 153 -> 170 / 158).
 PHOTO_HULL_RATIO = 1.3
 #: ``trace_image`` with ``auto`` traces every colour class whose cable-like pixels come to
 #: this share of the best one's (several cables of different colours in one photo).

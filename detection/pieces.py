@@ -22,6 +22,9 @@ EXTRA_WIDTH = 1.5
 #: A component is hollow (a curved cable, not a filled blob or a board with holes) when its
 #: convex hull is this many times its area.
 HULL_RATIO = 2.0
+#: ... or, with a lower ``min_hull_ratio``, at most this many holes: the eyes of its loops (the
+#: white board of the sample photos, hull 1.34-1.49, has 47-84).
+LOOP_HOLES = 3
 #: A pixel's 4-neighbourhood (the rim of a component: its pixels with a background one).
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 #: A pixel's 8-neighbourhood (dilations by a pixel a step).
@@ -95,7 +98,8 @@ def cable_like(
     least ``min_aspect``: a light cable found by contrast is widened by its own cast shadow,
     most when it lies across the light, and a short, gently curved one is then neither
     hollow nor narrow enough alone (a board with holes is neither by far). Hollow: a hull at
-    least ``min_hull_ratio`` times the component's area.
+    least ``HULL_RATIO`` times the component's area, or ``min_hull_ratio`` (below it: a thick
+    cable in a close-up) with at most ``LOOP_HOLES`` holes (a board's are many).
 
     Once a cable-like component is found, any other component at most ``EXTRA_WIDTH`` times
     as wide as the longest one, at least ``extra_length_px`` (default ``min_length_px``) long
@@ -128,7 +132,9 @@ def cable_like(
         hull_ratio = float(cv2.contourArea(cv2.convexHull(pts))) / area
         (_, (rw, rh), _) = cv2.minAreaRect(pts)
         rect_aspect = max(rw, rh) / max(1.0, min(rw, rh))
-        if hull_ratio >= min_hull_ratio or rect_aspect >= min_aspect or \
+        hollow = hull_ratio >= HULL_RATIO or (
+            hull_ratio >= min_hull_ratio and _holes(s8) <= LOOP_HOLES)
+        if hollow or rect_aspect >= min_aspect or \
                 (joint_outline and hull_ratio * rect_aspect >= min_aspect):
             keep[k] = True
     if keep.any():
@@ -138,6 +144,12 @@ def cable_like(
             (lengths >= (min_length_px if extra_length_px is None else extra_length_px)) & \
             (lengths >= lo_aspect * widths)
     return parts.mask(keep), float(lengths[keep].sum())
+
+
+def _holes(piece: UInt8Array) -> int:
+    """Return the number of holes of a (H, W) uint8 0/1 piece (its inner outlines)."""
+    _, hier = cv2.findContours(piece, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+    return 0 if hier is None else int(np.count_nonzero(hier[0][:, 3] >= 0))
 
 
 def grow(strict: BoolArray, loose: BoolArray) -> BoolArray:

@@ -246,3 +246,14 @@ def test_an_instances_piece_along_its_longer_path_is_dropped() -> None:
     assert len(kept) == 2
     assert kept[0] is long
     assert kept[1] is apart
+
+
+def test_a_white_board_with_holes_is_no_cable() -> None:
+    # A white board frame, 420 x 330 px with 40 holes, on a dark table: thin bars round
+    # holes, with a hull 1.3-1.5 times its area; a cable's loops leave it a hole or two.
+    img = _table((60, 60, 65))
+    cv2.rectangle(img, (110, 75), (530, 405), (235, 235, 235), -1)
+    for x in range(140, 520, 48):
+        for y in range(105, 400, 60):
+            cv2.rectangle(img, (x, y), (x + 30, y + 38), (60, 60, 65), -1)
+    assert trace_image(img, "auto") == []
