@@ -60,14 +60,15 @@ INSTANCE_STEP = 64
 def read_labels(path: Path) -> npt.NDArray[np.int32]:
     """Read an image file as a (H, W) int32 label map: 0 background, 1, 2, ... its cables.
 
-    A label map (0 and two or more ids below ``LABEL_MAP_MAX``) gives one label per id; a colour
-    instance mask (a few exact colours on black) one per colour holding ``INSTANCE_SHARE`` of
-    the cable pixels, when two or more together hold ``INSTANCES_COVER`` (the rest, their edges,
-    is dropped). Any other mask is one label, 1: binary and grey masks (bright is cable;
-    anti-aliased or JPEG edges are cut at half the brightest value), 0/1 masks, colour masks
-    (any channel lit is cable), 8 or 16 bits, and masks with an alpha channel (the alpha is the
-    mask when it varies). Cables are thin: when the selected pixels cover more than half the
-    image, the mask is taken as drawn dark on light and inverted.
+    A label map (0 and two or more ids: see ``LABEL_MAP_MAX``) gives one label per id; a colour
+    instance mask (a few exact colours on a background: the commonest colour when it covers half
+    the image, else black) one per colour holding ``INSTANCE_SHARE`` of the cable pixels, when
+    two or more together hold ``INSTANCES_COVER`` (the rest, their edges, is dropped). Any other
+    mask is one label, 1: binary and grey masks (bright is cable; anti-aliased or JPEG edges are
+    cut at half the brightest value), 0/1 masks, colour masks (any channel lit is cable; on a
+    white or coloured background, what differs from it), 8 or 16 bits, and masks with an alpha
+    channel (the alpha is the mask when it varies). Cables are thin: when the selected pixels
+    cover more than half the image, the mask is taken as drawn dark on light and inverted.
 
     Raises:
         InputError: when the file cannot be read as an image.
@@ -79,12 +80,20 @@ def read_labels(path: Path) -> npt.NDArray[np.int32]:
             img = alpha
         else:
             bgr = img[:, :, :3].astype(np.int64)
-            labels = _instances(bgr[:, :, 0] | bgr[:, :, 1] << 16 | bgr[:, :, 2] << 32, 16)
+            packed = bgr[:, :, 0] | bgr[:, :, 1] << 16 | bgr[:, :, 2] << 32
+            vals, counts = np.unique(packed, return_counts=True)
+            # the background: the commonest colour when it covers half the image, else black
+            bg = int(vals[np.argmax(counts)]) if 2 * int(counts.max()) > packed.size else 0
+            labels = _instances(packed, 16, bg)
             if labels is not None:
                 return labels
+            if bg:  # cables drawn on a white or coloured background: what differs from it
+                far: npt.NDArray[np.int32] = (np.abs(bgr - _unpack(bg, 16)).max(axis=2)
+                                              >= INSTANCE_STEP).astype(np.int32)
+                return far
             img = img[:, :, :3].max(axis=2)
     elif _is_id_map(img):  # a grey mask's levels are no instances
-        labels = _instances(img, 0)
+        labels = _instances(img, 0, 0)
         if labels is not None:
             return labels
     top = float(img.max()) if img.size else 0.0
@@ -102,23 +111,26 @@ def _is_id_map(img: npt.NDArray[np.integer]) -> bool:
     return top < LABEL_MAP_MAX or (top < 65535 and bool((img % 257).any()))
 
 
-def _instances(values: npt.NDArray[np.integer],
-               shift: int) -> npt.NDArray[np.int32] | None:
-    """Return the label map of a (H, W) image of instance values (0 background), or None.
+def _instances(values: npt.NDArray[np.integer], shift: int,
+               background: int) -> npt.NDArray[np.int32] | None:
+    """Return the label map of a (H, W) image of instance values on ``background``, or None.
 
     ``shift`` 0: the values are ids, each an instance. ``shift`` > 0: they are colours packed
     ``shift`` bits a channel; an instance's colour holds ``INSTANCE_SHARE`` of the cable
     pixels, together they hold ``INSTANCES_COVER``, and any two differ by ``INSTANCE_STEP``
     in some channel (an anti-aliased or compressed mask's many near-equal colours are one).
+    A value covering half the image is a background: then None.
     """
-    vals, counts = np.unique(values[values != 0], return_counts=True)
+    vals, counts = np.unique(values[values != background], return_counts=True)
+    if not len(vals) or 2 * int(counts.max()) > values.size:
+        return None
     main = vals
     if shift:
         big = counts >= INSTANCE_SHARE * counts.sum()
         main = vals[big]
         if counts[big].sum() < INSTANCES_COVER * counts.sum():
             return None
-        ch = np.stack([(main >> (shift * k)) & ((1 << shift) - 1) for k in range(3)], axis=1)
+        ch = _unpack(main, shift)
         step = np.abs(ch[:, None, :] - ch[None, :, :]).max(axis=2)
         if (step[np.triu_indices(len(main), 1)] < INSTANCE_STEP).any():
             return None
@@ -128,6 +140,12 @@ def _instances(values: npt.NDArray[np.integer],
     found = (lut < len(main)) & (main[np.minimum(lut, len(main) - 1)] == values)
     out: npt.NDArray[np.int32] = np.where(found, lut + 1, 0).astype(np.int32)
     return out
+
+
+def _unpack(packed: int | npt.NDArray[np.integer], shift: int) -> npt.NDArray[np.int64]:
+    """Return colours packed ``shift`` bits a channel as (..., 3) int64 channels."""
+    p = np.asarray(packed, np.int64)
+    return np.stack([(p >> (shift * k)) & ((1 << shift) - 1) for k in range(3)], axis=-1)
 
 
 def read_photo(path: Path) -> npt.NDArray[np.uint8]:
