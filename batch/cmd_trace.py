@@ -74,6 +74,7 @@ def read_labels(path: Path) -> npt.NDArray[np.int32]:
         InputError: when the file cannot be read as an image.
     """
     img = _decode(path, cv2.IMREAD_UNCHANGED)
+    grey = img.ndim == 2  # its levels may be ids; an alpha's or a colour's are not
     if img.ndim == 3:
         alpha = img[:, :, 3] if img.shape[2] == 4 else None
         if alpha is not None and alpha.min() != alpha.max():
@@ -92,12 +93,13 @@ def read_labels(path: Path) -> npt.NDArray[np.int32]:
                                               >= INSTANCE_STEP).astype(np.int32)
                 return far
             img = img[:, :, :3].max(axis=2)
-    elif _is_id_map(img):  # a grey mask's levels are no instances
+    ids = _is_id_map(img)  # else grey levels, which are no instances
+    if grey and ids:
         labels = _instances(img, 0, 0)
         if labels is not None:
             return labels
     top = float(img.max()) if img.size else 0.0
-    mask: npt.NDArray[np.bool_] = img > 0 if _is_id_map(img) else img > top / 2
+    mask: npt.NDArray[np.bool_] = img > 0 if ids else img > top / 2
     if 2 * np.count_nonzero(mask) > mask.size:
         mask = ~mask
     return mask.astype(np.int32)

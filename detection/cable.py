@@ -50,6 +50,9 @@ class CableColor(StrEnum):
     GREY = "grey"
 
 
+#: A colour class: a named one or a (b, g, r) triple (``parse_color``).
+Colour = CableColor | tuple[int, int, int]
+
 #: Hue windows (OpenCV hue, 0..180) of the saturated colours; red wraps around 0.
 _HUES: dict[CableColor, tuple[tuple[int, int], ...]] = {
     CableColor.RED: ((0, 8), (170, 180)),
@@ -74,14 +77,14 @@ _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
 
 @dataclass(frozen=True)
 class _Candidate:
-    cls: CableColor | tuple[int, int, int]
+    cls: Colour
     mask: BoolArray
     score: float  # estimated length of the cable-like components, px
     share: float  # the cable-like components' share of the class's pixels
     parts: Parts  # the class's cleaned pieces, for filtering again by other rules
 
 
-def parse_color(color: str) -> CableColor | tuple[int, int, int] | None:
+def parse_color(color: str) -> Colour | None:
     """Return a named colour, a (b, g, r) triple for ``"#rrggbb"``, or None for ``"auto"``.
 
     Raises:
@@ -102,7 +105,7 @@ def parse_color(color: str) -> CableColor | tuple[int, int, int] | None:
         raise InputError(msg) from None
 
 
-def color_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int], *,
+def color_mask(hsv: UInt8Array, color: Colour, *,
                loose: bool = False) -> BoolArray:
     """Return the (H, W) bool pixels of a (H, W, 3) uint8 OpenCV HSV image in a colour class.
 
@@ -114,7 +117,7 @@ def color_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int], *,
     return out
 
 
-def class_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int],
+def class_mask(hsv: UInt8Array, color: Colour,
                 loose: bool) -> UInt8Array:
     """Return ``color_mask`` as (H, W) uint8, 255 in the class: one ``inRange`` per box."""
     img = np.asarray(hsv, np.uint8)
@@ -128,7 +131,7 @@ def class_mask(hsv: UInt8Array, color: CableColor | tuple[int, int, int],
 
 
 @cache
-def _class_boxes(color: CableColor | tuple[int, int, int], loose: bool) -> tuple[
+def _class_boxes(color: Colour, loose: bool) -> tuple[
         tuple[tuple[int, int, int], tuple[int, int, int]], ...]:
     """Return a colour class as the union of boxes (low, high) in H, S, V, bounds included.
 
@@ -146,7 +149,7 @@ def _runs(ok: BoolArray) -> list[tuple[int, int]]:
     return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
-def _channel_tests(color: CableColor | tuple[int, int, int], loose: bool) -> tuple[
+def _channel_tests(color: Colour, loose: bool) -> tuple[
         BoolArray, BoolArray, BoolArray]:
     """Return the (256,) bool tests of a colour class on the hue, saturation and value."""
     h = s = v = np.arange(256, dtype=np.int16)
@@ -284,8 +287,14 @@ def hsv_image(img: UInt8Array) -> UInt8Array:
     return np.asarray(cv2.cvtColor(cv2.medianBlur(img, 3), cv2.COLOR_BGR2HSV), np.uint8)
 
 
+def class_pixels(hsv: UInt8Array, allowed: UInt8Array, cls: Colour) -> BoolArray:
+    """Return the (H, W) bool pixels of a colour class's strict window where ``allowed`` is 1."""
+    out: BoolArray = cv2.bitwise_and(class_mask(hsv, cls, False), allowed).view(np.bool_)
+    return out
+
+
 def colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
-                       target: CableColor | tuple[int, int, int] | None, min_area: int,
+                       target: Colour | None, min_area: int,
                        min_len: float, min_aspect: float, max_width: float,
                        extra_aspect: float | None, min_hull_ratio: float = HULL_RATIO
                        ) -> list[_Candidate]:
@@ -297,7 +306,7 @@ def colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
     classes = list(CableColor) if target is None else [target]
     cands = []
     for cls in classes:
-        raw = cv2.bitwise_and(class_mask(hsv, cls, False), allowed).view(np.bool_)
+        raw = class_pixels(hsv, allowed, cls)
         parts = clean_parts(raw, min_area)
         m, score = cable_like(parts, min_len, min_aspect, max_width, extra_aspect,
                               min_hull_ratio=min_hull_ratio)
@@ -308,7 +317,7 @@ def colour_candidates(hsv: UInt8Array, allowed: UInt8Array,
     return cands
 
 
-def with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int, int, int],
+def with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: Colour,
                mask: BoolArray, min_area: int, max_gain: float | None = None,
                reach_px: int = 0) -> BoolArray:
     """Return a class's mask grown by its loose window (shaded, glossy stretches).
@@ -335,7 +344,7 @@ def with_loose(hsv: UInt8Array, allowed: UInt8Array, cls: CableColor | tuple[int
     return out
 
 
-def _name(cls: CableColor | tuple[int, int, int]) -> str:
+def _name(cls: Colour) -> str:
     if isinstance(cls, CableColor):
         return cls.value
     b, g, r = cls

@@ -17,8 +17,9 @@ from scipy.spatial import cKDTree
 from data.types import Centreline
 from detection.cable import (
     CableColor,
+    Colour,
     bgr_image,
-    class_mask,
+    class_pixels,
     colour_candidates,
     hsv_image,
     parse_color,
@@ -35,9 +36,6 @@ from detection.pieces import (
     fill_slits,
 )
 from detection.trace import trace_mask
-
-#: A colour class: a named one or (b, g, r).
-Colour = CableColor | tuple[int, int, int]
 
 #: ``trace_image`` traces a photo larger than ``WORK_SIDE_PX`` shrunk to it (an 11 MP photo
 #: took 4-6 s), unless its cables would be thinner than this there (pixels; thinner ones
@@ -259,7 +257,7 @@ def _cut_classes(hsv: UInt8Array, allowed: UInt8Array, taken: set[Colour],
     for cls in CableColor:
         if cls in taken or cls is CableColor.GREY:
             continue
-        raw = cv2.bitwise_and(class_mask(hsv, cls, False), allowed).view(np.bool_)
+        raw = class_pixels(hsv, allowed, cls)
         m, score = cable_like(clean_parts(raw, min_area), min_len, _PIECE_ASPECT, max_width,
                               extra_length_px=0.0, min_hull_ratio=PHOTO_HULL_RATIO)
         if score < min_len or np.count_nonzero(m) < _MIN_SHARE * np.count_nonzero(raw):
