@@ -68,6 +68,39 @@ def test_pick_place_reaches_the_place_and_keeps_length() -> None:
     assert abs(sim.length_mm() - length0) < 0.02 * length0
 
 
+def test_batched_reads_are_the_bodies_own_state_in_segment_order() -> None:
+    # path_mm and the settle test read the space in one batch (pymunk.batch); its body order
+    # is the space's, which changes as the gripper's body comes and goes
+    sim = CableSim(_board(PEG), STRAIGHT)
+
+    def by_body() -> tuple[np.ndarray, float]:
+        half = sim._seg_len / 2
+        pos = np.array([tuple(b.position) for b in sim.bodies])
+        u = np.array([[np.cos(b.angle), np.sin(b.angle)] for b in sim.bodies]) * half
+        joints = np.concatenate([[pos[0] - u[0]], (pos[:-1] + u[:-1] + pos[1:] - u[1:]) / 2,
+                                 [pos[-1] + u[-1]]])
+        speed = max(b.velocity.length + abs(b.angular_velocity) * half for b in sim.bodies)
+        return joints, speed
+
+    seen = []
+
+    def step_and_check(n: int = 1) -> None:
+        step(n)
+        if len(sim.space.bodies) > sim.n_segments and len(seen) < 5:
+            joints, speed = by_body()
+            np.testing.assert_allclose(sim.path_mm(), joints, rtol=0, atol=1e-9)
+            assert sim.kinetic_speed_mm_s() == pytest.approx(speed, rel=1e-12)
+            seen.append(speed)
+
+    step, sim.step = sim.step, step_and_check  # type: ignore[method-assign]
+    sim.pick_place((100.0, 100.0), (120.0, 200.0), fixed_mm=[(300.0, 100.0)])
+    assert len(seen) == 5  # checked while carried, the gripper's body in the space
+    assert max(seen) > 10.0
+    joints, speed = by_body()
+    np.testing.assert_allclose(sim.path_mm(), joints, rtol=0, atol=1e-9)
+    assert sim.kinetic_speed_mm_s() == pytest.approx(speed, rel=1e-12)
+
+
 def test_a_segment_turned_a_whole_turn_is_the_same_cable() -> None:
     # A carried end swung round its joint (through a fold) has turned a whole turn against
     # its neighbour: the same pose, and the cable must lie still (a spring acting on the
