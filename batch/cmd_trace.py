@@ -16,7 +16,8 @@ import numpy.typing as npt
 from data.errors import InputError
 from data.types import Centreline
 from detection.cable import parse_color
-from detection.photo import trace_image, trace_instances
+from detection.instances import trace_instances
+from detection.photo import trace_image
 
 #: Exit status when some of several images could not be read (as ``batch run``'s).
 EXIT_SOME_FAILED = 3

@@ -38,7 +38,7 @@ _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 trace_mask = importlib.import_module("detection.trace").trace_mask
 trace_image = importlib.import_module("detection.photo").trace_image
-trace_instances = importlib.import_module("detection.photo").trace_instances
+trace_instances = importlib.import_module("detection.instances").trace_instances
 
 FloatArray = npt.NDArray[np.float64]
 

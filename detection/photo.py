@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-import numpy.typing as npt
-from scipy.spatial import cKDTree
 
 from data.types import Centreline
 from detection.cable import (
@@ -115,48 +113,6 @@ def trace_large_mask(mask: BoolArray, hidden: BoolArray | None = None) -> list[C
         np.asarray(hidden, np.uint8), size, interpolation=cv2.INTER_AREA) > 0
     s = m.shape[1] / small.shape[1]
     return [frame_centreline(p, s) for p in trace_mask(small, hidden=hid)]
-
-
-def trace_instances(labels: npt.NDArray[np.integer]) -> list[Centreline]:
-    """Trace each instance of a (H, W) label map (0 background) on its own, longest first.
-
-    A cable under another is cut in two in its own instance: the other instances (grown by
-    2 px, their anti-aliased edges) are pixels that may hide it. One instance or none: the
-    mask's cables are traced together (``trace_large_mask``).
-    """
-    ids = [int(v) for v in np.unique(labels) if v != 0]
-    if len(ids) < 2:
-        return trace_large_mask(labels != 0)
-    cable = labels != 0
-    paths = []
-    for v in ids:
-        m = labels == v
-        others = cv2.dilate((cable & ~m).view(np.uint8), SQUARE3, iterations=2) > 0
-        paths += _unrepeated(trace_large_mask(m, hidden=others), m)
-    return sorted(paths, key=lambda p: -p.length_px)
-
-
-def _unrepeated(paths: list[Centreline], mask: BoolArray) -> list[Centreline]:
-    """Return one cable's paths (longest first) less those lying along a longer one.
-
-    A piece of an instance between two cables over it may come out both in the bridged path
-    and on its own: within the cable's width of a longer path everywhere, it is that one.
-    """
-    if len(paths) < 2:
-        return paths
-    dt = cv2.distanceTransform(mask.view(np.uint8), cv2.DIST_L2, 3)
-    width = 2.0 * float(np.percentile(dt[dt > 0], 95)) if dt.any() else 1.0
-    kept: list[Centreline] = []
-    for p in paths:
-        if not any(_within(p.points_px, q.points_px, width) for q in kept):
-            kept.append(p)
-    return kept
-
-
-def _within(a: npt.NDArray[np.float64], b: npt.NDArray[np.float64], tol: float) -> bool:
-    """Return whether every (x, y) point of polyline ``a`` lies within ``tol`` of b's."""
-    d, _ = cKDTree(b).query(a, distance_upper_bound=tol)
-    return bool(np.isfinite(d).all())
 
 
 def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:

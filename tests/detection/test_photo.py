@@ -7,8 +7,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.spatial import cKDTree
 
-from data.types import Centreline
-from detection.photo import _unrepeated, trace_image, trace_large_mask
+from detection.photo import trace_image, trace_large_mask
 from detection.pieces import fill_slits
 from tests.detection.drawing import BLUE, RED, T, board, curve, draw
 
@@ -231,21 +230,6 @@ def test_a_cable_cut_short_by_four_others_over_it_is_found() -> None:
     paths = [p.points_px for p in trace_image(img, "auto")]
     assert len(paths) == 5
     assert _covers(paths, green)
-
-
-def _line(x0: float, x1: float, y: float) -> Centreline:
-    pts = np.stack([np.linspace(x0, x1, 50), np.full(50, y)], axis=1)
-    return Centreline(pts, None, x1 - x0, None, 1.0)
-
-
-def test_an_instances_piece_along_its_longer_path_is_dropped() -> None:
-    mask = np.zeros((100, 300), bool)
-    mask[45:55, 10:290] = True  # one cable 10 px wide
-    long, along, apart = _line(10, 290, 50), _line(100, 140, 53), _line(100, 140, 80)
-    kept = _unrepeated([long, along, apart], mask)
-    assert len(kept) == 2
-    assert kept[0] is long
-    assert kept[1] is apart
 
 
 def test_a_white_board_with_holes_is_no_cable() -> None:
