@@ -25,6 +25,7 @@ from detection.cable import (
 )
 from detection.contrast import LIT_REACH_PX
 from detection.image import WORK_SIDE_PX, frame_centreline, work_frame
+from detection.joins import join_pieces, mask_width
 from detection.pieces import (
     SQUARE3,
     BoolArray,
@@ -65,6 +66,10 @@ _MIN_SHARE = 0.5
 _MAX_PIECES = 20
 #: A class of short pieces is a cable cut by others when this share of them touch those.
 _CUT_TOUCH = 0.8
+#: A colour class's pieces are joined across the other classes' cables (``joins``) from ends
+#: within this many widths of those (bench/trace.py --photo --mixed, 640x480 seeds 0-4: 1,307
+#: -> 1,347 of 1,602; 1.0 the same on seeds 0 / 1).
+JOIN_NEAR_WIDTHS = 0.5
 
 
 def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
@@ -125,8 +130,17 @@ def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
     # 640x480 seeds 0-4: 806 -> 914 of 1,602; smoothing -29 and hole filling -31 of it on
     # seeds 0 and 1). A cable of one colour under one of another is cut in two in its
     # colour's mask: the others' cables (and their rims) may hide it.
-    paths = [p for i, m in enumerate(masks)
-             for p in trace_mask(m, hidden=_others(masks, i) if len(masks) > 1 else None)]
+    paths = []
+    for i, m in enumerate(masks):
+        if len(masks) < 2:
+            paths += trace_mask(m)
+            continue
+        hidden = _others(masks, i)
+        # A cable left in pieces under others is joined across them, from ends next to them.
+        width = mask_width(m)
+        k = 2 * max(1, round(JOIN_NEAR_WIDTHS * width)) + 1
+        near = cv2.dilate(hidden.view(np.uint8), np.ones((k, k), np.uint8)) > 0
+        paths += join_pieces(trace_mask(m, hidden=hidden), m | hidden, width, ends_at=near)
     area = sum(int(np.count_nonzero(m)) for m in masks)
     return paths, area / max(1e-9, sum(p.length_px for p in paths))
 

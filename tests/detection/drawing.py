@@ -16,6 +16,14 @@ def curve(phase: float = 0.0, y0: float = 240.0) -> FloatArray:
     return np.stack([70 + 500 * T, y0 + 90 * np.sin(2 * np.pi * (1.1 * T + phase))], axis=1)
 
 
+def dense(points: list[list[int]]) -> FloatArray:
+    """Return a polyline (K, 2) through ``points`` (x, y) resampled every pixel of its length."""
+    c = np.asarray(points, np.float64)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(c, axis=0).T))])
+    u = np.arange(0.0, s[-1], 1.0)
+    return np.stack([np.interp(u, s, c[:, 0]), np.interp(u, s, c[:, 1])], axis=1)
+
+
 def board(seed: int = 3) -> npt.NDArray[np.uint8]:
     """A grey-beige textured board with dark holes and a white component: no cable colours."""
     rng = np.random.default_rng(seed)

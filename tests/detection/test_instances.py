@@ -8,7 +8,9 @@ import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
-from detection.instances import _unrepeated, join_pieces, trace_instances
+from detection.instances import _unrepeated, trace_instances
+from detection.joins import join_pieces
+from tests.detection.drawing import dense
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -20,13 +22,6 @@ UNDER = (39, [[226, 62], [238, 88], [269, 142], [279, 167], [283, 183], [285, 19
               [132, 398], [125, 421], [121, 447], [120, 479]])
 OVER = (34, [[104, 478], [133, 448], [159, 410], [182, 366], [199, 316], [209, 272], [215, 227],
              [217, 187], [218, 104], [221, 68], [228, 32], [241, 1]])
-
-
-def _dense(points: list[list[int]]) -> FloatArray:
-    c = np.asarray(points, np.float64)
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(c, axis=0).T))])
-    u = np.arange(0.0, s[-1], 1.0)
-    return np.stack([np.interp(u, s, c[:, 0]), np.interp(u, s, c[:, 1])], axis=1)
 
 
 def _follows(path: FloatArray, cable: FloatArray, tol: float) -> bool:
@@ -44,7 +39,7 @@ def test_a_cable_under_another_comes_back_as_one_path() -> None:
     paths = trace_instances(labels)
     assert len(paths) == 2  # three before: the lower cable in two pieces
     for width, pts in (UNDER, OVER):
-        cable = _dense(pts)
+        cable = dense(pts)
         cable = cable[(cable[:, 0] < 640) & (cable[:, 1] < 480)]
         assert any(_follows(p.points_px, cable, width / 2) for p in paths)
 
@@ -61,7 +56,10 @@ def test_pieces_are_joined_over_what_hides_them_not_across_the_background() -> N
     left, right = _piece(30, 140, 100), _piece(380 - 10, 260, 100)  # the right one reversed
     assert len(join_pieces([left, right], cover, 20.0)) == 2  # 110 px of background between
     cover[40:160, 150:250] = True  # another cable over the gap
-    joined = join_pieces([left, right], cover, 20.0)
+    near = np.zeros_like(cover)
+    near[:, 120:280] = True  # where ends may join: the left piece's end only
+    assert len(join_pieces([left, right], cover, 20.0, ends_at=near & (np.arange(400) < 200))) == 2
+    joined = join_pieces([left, right], cover, 20.0, ends_at=near)
     assert len(joined) == 1
     xy = joined[0].points_px
     assert xy[0, 0] == 30.0

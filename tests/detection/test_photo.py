@@ -9,7 +9,7 @@ from scipy.spatial import cKDTree
 
 from detection.photo import trace_image, trace_large_mask
 from detection.pieces import fill_slits
-from tests.detection.drawing import BLUE, RED, T, board, curve, draw
+from tests.detection.drawing import BLUE, RED, T, board, curve, dense, draw
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -241,3 +241,27 @@ def test_a_white_board_with_holes_is_no_cable() -> None:
         for y in range(105, 400, 60):
             cv2.rectangle(img, (x, y), (x + 30, y + 38), (60, 60, 65), -1)
     assert trace_image(img, "auto") == []
+
+
+# A red cable turning under a wider blue one along a shallow stretch (bench/trace.py
+# --photo --mixed, 640x480 seed 0, the 2-3 group's scene 2, simplified to 1 px).
+TURNS_UNDER = [[40, 292], [66, 307], [89, 317], [110, 325], [131, 328], [151, 329], [171, 325],
+               [188, 319], [204, 309], [215, 299], [225, 287], [232, 273], [238, 257],
+               [244, 226], [247, 156], [251, 138], [257, 122], [267, 106], [280, 93], [295, 84],
+               [313, 80], [331, 81], [349, 86], [364, 97], [378, 112], [387, 127], [394, 144],
+               [417, 219], [425, 235], [434, 250]]
+OVER_IT = [[0, 241], [63, 276], [92, 289], [123, 298], [153, 301], [170, 300], [185, 296],
+           [201, 291], [217, 283], [245, 264], [292, 222], [312, 206], [336, 193], [362, 185],
+           [378, 183], [394, 183], [410, 185], [425, 190], [456, 205], [496, 233]]
+
+
+def test_a_cable_turning_under_one_of_another_colour_comes_back_whole() -> None:
+    img = _table((150, 150, 150))
+    red, blue = dense(TURNS_UNDER), dense(OVER_IT)
+    draw(img, red, RED, width=16)
+    draw(img, blue, BLUE, width=24)
+    paths = [p.points_px for p in trace_image(img, "auto")]
+    assert len(paths) == 2  # three before: the red cable in two pieces
+    for c, tol in ((red, 8.0), (blue, 12.0)):  # half a width: bench/trace.py's test
+        assert any(np.mean(cKDTree(c).query(p)[0] <= tol) >= 0.97
+                   and np.mean(cKDTree(p).query(c)[0] <= tol) >= 0.97 for p in paths)
