@@ -39,10 +39,11 @@ def join_pieces(pieces: list[Centreline], cover: BoolArray, width: float,
                 ends_at: BoolArray | None = None) -> list[Centreline]:
     """Join the pieces of one cable into as few paths as smooth gaps over ``cover`` allow.
 
-    Each gap is the cubic from one piece's end, leaving along its direction, into another's;
-    it is a joint when at most ``JOIN_OFF_WIDTHS`` cable widths of it lie off ``cover`` (the
-    (H, W) bool pixels of the cable and of what may hide it) and it bends at most
-    ``JOIN_MAX_BEND``. Joints are taken least bending first, each end once, no cycle.
+    Each gap is the cubic from one piece's end, leaving along its direction, into another's
+    (or the straight line, turning at both ends, where that runs less off ``cover``); it is a
+    joint when at most ``JOIN_OFF_WIDTHS`` cable widths of it lie off ``cover`` (the (H, W)
+    bool pixels of the cable and of what may hide it) and it bends at most ``JOIN_MAX_BEND``.
+    Joints are taken least bending first, each end once, no cycle.
     ``ends_at``: (H, W) bool; only ends lying on it may join (several cables of one colour:
     the ends cut by a cable over them, not two cables' own ends side by side).
     """
@@ -59,6 +60,13 @@ def join_pieces(pieces: list[Centreline], cover: BoolArray, width: float,
         gap = hermite(pa, da, pb, -db)
         off = float(np.count_nonzero(~_on(cover, gap))) if len(gap) else 0.0
         bend = turn_cost(pa, da, pb, -db)
+        if off > JOIN_OFF_WIDTHS * width:  # the straight line, if it keeps to the cover
+            n = max(2, int(np.ceil(np.hypot(*(pb - pa)))))
+            line = pa + np.linspace(0.0, 1.0, n + 1)[1:-1, None] * (pb - pa)
+            loff = float(np.count_nonzero(~_on(cover, line)))
+            if loff < off:
+                gap, off = line, loff
+                bend = turn_cost(pa, da, pb, -db, cubic=False)
         if off <= JOIN_OFF_WIDTHS * width and bend <= JOIN_MAX_BEND:
             cands.append((bend + off / width, a, b, gap))
     cands.sort(key=lambda c: c[0])
