@@ -15,7 +15,7 @@ import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
-from detection.joins import join_pieces, mask_width
+from detection.joins import join_pieces, mask_width, route_hidden
 from detection.photo import trace_large_mask
 from detection.pieces import SQUARE3
 
@@ -26,7 +26,8 @@ def trace_instances(labels: npt.NDArray[np.integer]) -> list[Centreline]:
     """Trace each instance of a (H, W) label map (0 background) on its own, longest first.
 
     The other instances (grown by 2 px, their anti-aliased edges) are pixels that may hide
-    it; its pieces are joined across them (``joins.join_pieces``). One instance or none: the
+    it; its pieces are joined across them (``joins.join_pieces``) and its stretches under them
+    led along their middle (``joins.route_hidden``). One instance or none: the
     mask's cables are traced together (``photo.trace_large_mask``).
     """
     ids = [int(v) for v in np.unique(labels) if v != 0]
@@ -39,7 +40,8 @@ def trace_instances(labels: npt.NDArray[np.integer]) -> list[Centreline]:
         others = cv2.dilate((cable & ~m).view(np.uint8), SQUARE3, iterations=2) > 0
         width = mask_width(m)
         pieces = _unrepeated(trace_large_mask(m, hidden=others), width)
-        paths += join_pieces(pieces, m | others, width)
+        paths += [route_hidden(p, m, m | others, width)
+                  for p in join_pieces(pieces, m | others, width, routes=True)]
     return sorted(paths, key=lambda p: -p.length_px)
 
 

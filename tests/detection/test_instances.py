@@ -44,6 +44,24 @@ def test_a_cable_under_another_comes_back_as_one_path() -> None:
         assert any(_follows(p.points_px, cable, width / 2) for p in paths)
 
 
+def test_a_cable_lying_under_another_along_a_curve_is_followed_under_it() -> None:
+    # The lower cable runs under the upper one (a wave) for 300 px: it is led along the
+    # upper one's middle, not by a curve from its visible ends cutting across.
+    x = np.arange(0.0, 640.0)
+    wave = np.stack([x, 240 + 80 * np.sin(2 * np.pi * x / 640)], axis=1)
+    lead_in = np.stack([np.linspace(30, 150, 120), np.linspace(wave[150, 1] - 200,
+                                                              wave[150, 1], 120)], axis=1)
+    lead_out = np.stack([np.linspace(450, 550, 100), np.linspace(wave[450, 1],
+                                                                wave[450, 1] + 200, 100)], axis=1)
+    under = np.concatenate([lead_in, wave[150:451], lead_out])
+    labels = np.zeros((480, 640), np.int32)
+    cv2.polylines(labels, [np.round(under).astype(np.int32)], False, 1, 20)
+    cv2.polylines(labels, [np.round(wave).astype(np.int32)], False, 2, 30)
+    paths = trace_instances(labels)
+    assert len(paths) == 2
+    assert any(_follows(p.points_px, under, 10.0) for p in paths)  # not before
+
+
 def _piece(x0: float, x1: float, y: float) -> Centreline:
     pts = np.stack([np.linspace(x0, x1, 60), np.full(60, y)], axis=1)
     return Centreline(pts, None, abs(x1 - x0), None, 0.9)
