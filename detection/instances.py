@@ -15,9 +15,11 @@ import numpy.typing as npt
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
+from detection.image import frame_centreline
 from detection.joins import join_pieces, mask_width, route_hidden
-from detection.photo import trace_large_mask
+from detection.photo import trace_large_mask, work_size
 from detection.pieces import SQUARE3
+from detection.trace import trace_mask
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -33,15 +35,23 @@ def trace_instances(labels: npt.NDArray[np.integer]) -> list[Centreline]:
     ids = [int(v) for v in np.unique(labels) if v != 0]
     if len(ids) < 2:
         return trace_large_mask(labels != 0)
-    cable = labels != 0
+    # a large map is traced shrunk, as a mask is (``photo.trace_large_mask``)
+    size = work_size(labels != 0)
+    small = labels if size is None else cv2.resize(
+        np.asarray(labels, np.int32), size, interpolation=cv2.INTER_NEAREST)
+    cable = small != 0
     paths = []
     for v in ids:
-        m = labels == v
+        m = small == v
+        if not m.any():
+            continue
         others = cv2.dilate((cable & ~m).view(np.uint8), SQUARE3, iterations=2) > 0
         width = mask_width(m)
-        pieces = _unrepeated(trace_large_mask(m, hidden=others), width)
+        pieces = _unrepeated(trace_mask(m, hidden=others), width)
         paths += [route_hidden(p, m, m | others, width)
                   for p in join_pieces(pieces, m | others, width, routes=True)]
+    if size is not None:
+        paths = [frame_centreline(p, labels.shape[1] / small.shape[1]) for p in paths]
     return sorted(paths, key=lambda p: -p.length_px)
 
 

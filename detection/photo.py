@@ -104,20 +104,26 @@ def trace_large_mask(mask: BoolArray, hidden: BoolArray | None = None) -> list[C
     ``hidden``: (H, W) bool pixels that may hide a cable (``trace_mask``'s).
     """
     m = np.asarray(mask) != 0
-    side = max(m.shape)
-    k = 1.0
-    if side > WORK_SIDE_PX and m.any():
-        outline = cv2.findContours(m.view(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)[0]
-        width = 2.0 * np.count_nonzero(m) / max(1.0, sum(len(c) for c in outline))
-        k = min(1.0, max(WORK_SIDE_PX / side, THIN_PX / width))
-    if k > 0.99:
+    size = work_size(m)
+    if size is None:
         return trace_mask(m, hidden=hidden)
-    size = (round(m.shape[1] * k), round(m.shape[0] * k))
     small = cv2.resize(m.view(np.uint8) * np.uint8(255), size, interpolation=cv2.INTER_AREA) > 127
     hid = None if hidden is None else cv2.resize(
         np.asarray(hidden, np.uint8), size, interpolation=cv2.INTER_AREA) > 0
     s = m.shape[1] / small.shape[1]
     return [frame_centreline(p, s) for p in trace_mask(small, hidden=hid)]
+
+
+def work_size(mask: BoolArray) -> tuple[int, int] | None:
+    """Return the (width, height) px a mask is traced at (``trace_large_mask``), or None for its
+    own."""
+    side = max(mask.shape)
+    if side <= WORK_SIDE_PX or not mask.any():
+        return None
+    outline = cv2.findContours(mask.view(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)[0]
+    width = 2.0 * np.count_nonzero(mask) / max(1.0, sum(len(c) for c in outline))
+    k = min(1.0, max(WORK_SIDE_PX / side, THIN_PX / width))
+    return None if k > 0.99 else (round(mask.shape[1] * k), round(mask.shape[0] * k))
 
 
 def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import numpy.typing as npt
+import pytest
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
@@ -44,22 +45,24 @@ def test_a_cable_under_another_comes_back_as_one_path() -> None:
         assert any(_follows(p.points_px, cable, width / 2) for p in paths)
 
 
-def test_a_cable_lying_under_another_along_a_curve_is_followed_under_it() -> None:
+@pytest.mark.parametrize("scale", [1, 3])
+def test_a_cable_lying_under_another_along_a_curve_is_followed_under_it(scale: int) -> None:
     # The lower cable runs under the upper one (a wave) for 300 px: it is led along the
-    # upper one's middle, not by a curve from its visible ends cutting across.
+    # upper one's middle, not by a curve from its visible ends cutting across. At 1920 x 1440
+    # the map is traced shrunk, the paths in its own pixels.
     x = np.arange(0.0, 640.0)
     wave = np.stack([x, 240 + 80 * np.sin(2 * np.pi * x / 640)], axis=1)
     lead_in = np.stack([np.linspace(30, 150, 120), np.linspace(wave[150, 1] - 200,
                                                               wave[150, 1], 120)], axis=1)
     lead_out = np.stack([np.linspace(450, 550, 100), np.linspace(wave[450, 1],
                                                                 wave[450, 1] + 200, 100)], axis=1)
-    under = np.concatenate([lead_in, wave[150:451], lead_out])
-    labels = np.zeros((480, 640), np.int32)
-    cv2.polylines(labels, [np.round(under).astype(np.int32)], False, 1, 20)
-    cv2.polylines(labels, [np.round(wave).astype(np.int32)], False, 2, 30)
+    under = scale * np.concatenate([lead_in, wave[150:451], lead_out])
+    labels = np.zeros((480 * scale, 640 * scale), np.int32)
+    cv2.polylines(labels, [np.round(under).astype(np.int32)], False, 1, 20 * scale)
+    cv2.polylines(labels, [np.round(scale * wave).astype(np.int32)], False, 2, 30 * scale)
     paths = trace_instances(labels)
     assert len(paths) == 2
-    assert any(_follows(p.points_px, under, 10.0) for p in paths)  # not before
+    assert any(_follows(p.points_px, under, 10.0 * scale) for p in paths)  # not before
 
 
 def _piece(x0: float, x1: float, y: float) -> Centreline:
