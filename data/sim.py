@@ -206,8 +206,8 @@ class CableSim:
     def path_mm(self) -> FloatArray:
         """Return the centreline: (n_segments + 1, 2) float64 segment joints, board mm."""
         half = self._seg_len / 2
-        state = self._read(pymunk.batch.BodyFields.POSITION | pymunk.batch.BodyFields.ANGLE)
-        pos, ang = state[:, :2], state[:, 2]
+        pos = self._read(pymunk.batch.BodyFields.POSITION)
+        ang = self._read(pymunk.batch.BodyFields.ANGLE)[:, 0]
         u = np.stack([np.cos(ang), np.sin(ang)], axis=1) * half
         tails, heads = pos - u, pos + u
         out = np.empty((len(pos) + 1, 2))
@@ -248,22 +248,21 @@ class CableSim:
     def kinetic_speed_mm_s(self) -> float:
         """Return the largest speed (mm/s) of any segment's centre or end."""
         half = self._seg_len / 2
-        state = self._read(pymunk.batch.BodyFields.VELOCITY
-                           | pymunk.batch.BodyFields.ANGULAR_VELOCITY)
-        speed = np.sqrt(state[:, 0] ** 2 + state[:, 1] ** 2) + np.abs(state[:, 2]) * half
+        v = self._read(pymunk.batch.BodyFields.VELOCITY)
+        w = self._read(pymunk.batch.BodyFields.ANGULAR_VELOCITY)[:, 0]
+        speed = np.sqrt(v[:, 0] ** 2 + v[:, 1] ** 2) + np.abs(w) * half
         return float(speed.max())
 
-    def _read(self, fields: pymunk.batch.BodyFields) -> FloatArray:
-        """Return the segments' ``fields``, (n_segments, k) float64 in segment order.
+    def _read(self, field: pymunk.batch.BodyFields) -> FloatArray:
+        """Return one field of the segments' bodies, (n_segments, k) float64 in segment order.
 
         One batched read of the space (pymunk.batch) instead of a Python property access per
-        body and field (about 8x faster for 40 segments); the gripper's and other bodies are
-        dropped by their ids.
+        body (about 8x faster for 40 segments); the gripper's and other bodies are dropped by
+        their ids. One field per read: pymunk 7.4 packs several in another order than 7.3.
         """
         buf = self._buffer
         buf.clear()
-        pymunk.batch.get_space_bodies(self.space, pymunk.batch.BodyFields.BODY_ID | fields,
-                                      buf)
+        pymunk.batch.get_space_bodies(self.space, pymunk.batch.BodyFields.BODY_ID | field, buf)
         ids = np.frombuffer(buf.int_buf(), np.uintp)
         vals = np.frombuffer(buf.float_buf(), np.float64).reshape(len(ids), -1)
         if len(ids) != len(self._take_ids) or not np.array_equal(ids, self._take_ids):
