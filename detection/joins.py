@@ -30,18 +30,16 @@ JOIN_OFF_WIDTHS = 1.0
 #: each end, an arc 160: a cable turns under another; bench/trace.py --instances, 640x480
 #: seeds 0 / 1: 4.0 gave 279 / 284 of 313 / 319 cables, 8.0 283 / 286, no limit the same).
 JOIN_MAX_BEND = 8.0
-
-
 #: A joint through the cover (``join_pieces(routes=True)``) is at most this many times as long
 #: as the distance between the ends (bench/trace.py --instances, 640x480 seeds 0 / 1: 295 /
 #: 307 -> 296 / 308 of 313 / 319 cables, stray paths 13 / 9 -> 0 / 0; 2.0 the same).
 JOIN_ROUTE_STRETCH = 1.3
 #: A hidden stretch is rerouted when this share of it lies on the hiding pixels (not a gap the
-#: tracer bridged across the background; 0.9 lost 3 cables on the seeds below) ...
+#: tracer bridged across the background; 0.9 lost 3 cables on route_hidden's seeds) ...
 ROUTE_ON_COVER = 0.5
 #: ... and it is at least this many cable widths long (a cable crossing under another at a
-#: good angle is hidden for about a width, and goes straight on; instances, the seeds below:
-#: 0 widths 296 / 308, 1.5 294 / 300, 2 291 / 296) ...
+#: good angle is hidden for about a width, and goes straight on; route_hidden's seeds: 0
+#: widths 296 / 308, 1.5 294 / 300, 2 291 / 296) ...
 ROUTE_MIN_WIDTHS = 1.0
 #: ... and the route is at most this many times as long as the stretch.
 ROUTE_MAX_STRETCH = 2.0
@@ -170,16 +168,16 @@ def route_hidden(path: Centreline, own: BoolArray, cover: BoolArray,
                  width: float) -> Centreline:
     """Return ``path`` with each stretch hidden under another cable led along its middle.
 
-    A stretch is a run of points off ``own`` (the cable's (H, W) bool pixels) between two on
-    it, at least ``ROUTE_ON_COVER`` on ``cover`` (its pixels and the hiding ones) and
-    ``ROUTE_MIN_WIDTHS`` long. It is
-    replaced by the cheapest route through ``cover`` between its neighbours, cheapest along
-    the middle of the hiding cable (``skimage.graph.route_through_array``), smoothed over a
-    cable width, when that stays on ``cover`` and is at most ``ROUTE_MAX_STRETCH`` times as
-    long (bench/trace.py --instances, 640x480 seeds 0 / 1: 284 / 288 -> 295 / 307 of 313 / 319
-    cables: the bridge's cubic across a long hidden stretch left the cable by over half a
-    width). Not used on photos: with several colours it lost as many as it won (seeds 0-2,
-    817 -> 813 with the 1.5-width minimum), their masks' rims blurring where a cable is hidden.
+    A stretch is a run of points off ``own`` (the cable's (H, W) bool pixels) between two on it,
+    at least ``ROUTE_ON_COVER`` on ``cover`` (its pixels and the hiding ones) and
+    ``ROUTE_MIN_WIDTHS`` long. It is replaced by the cheapest route through ``cover`` between
+    its neighbours, cheapest along the middle of the hiding cable
+    (``skimage.graph.route_through_array``), smoothed over a cable width, when that stays on
+    ``cover`` and is at most ``ROUTE_MAX_STRETCH`` times as long (bench/trace.py --instances,
+    640x480 seeds 0 / 1: 284 / 288 -> 295 / 307 of 313 / 319 cables: the bridge's cubic across a
+    long hidden stretch left the cable by over half a width). Not used on photos: with several
+    colours it lost as many as it won (seeds 0-2, 817 -> 813 with the 1.5-width minimum), their
+    masks' rims blurring where a cable is hidden.
     """
     xy = path.points_px
     on, covered = _on(own, xy), _on(cover, xy)
