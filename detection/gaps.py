@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
+from scipy.cluster.hierarchy import DisjointSet
 
 from detection.bending import angle as _angle
 from detection.bending import arclen as _arclen
@@ -137,20 +138,12 @@ def bridge(pieces: list[Strand], g: SkeletonGraph, *, max_gap_px: float,
         if cost is not None:
             cands.append((cost, float(np.hypot(*(pb - pa))), ia, wa, ib, wb))
     cands.sort(key=lambda c: c[0])
-    # Union-find over pieces; each end joins at most once.
-    parent = list(range(len(pieces)))
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
+    chains = DisjointSet(range(len(pieces)))  # each end joins at most once, no cycle
     joined: dict[tuple[int, int], tuple[int, int, float]] = {}
     for cost, gap, ia, wa, ib, wb in cands:
-        if (ia, wa) in joined or (ib, wb) in joined or root(ia) == root(ib):
+        if (ia, wa) in joined or (ib, wb) in joined or chains.connected(ia, ib):
             continue
-        parent[root(ia)] = root(ib)
+        chains.merge(ia, ib)
         f = float(np.clip(1.0 - 0.3 * gap / max_gap_px - 0.15 * cost, 0.3, 1.0))
         joined[(ia, wa)] = (ib, wb, f)
         joined[(ib, wb)] = (ia, wa, f)

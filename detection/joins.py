@@ -15,6 +15,7 @@ import itertools
 import cv2
 import numpy as np
 import numpy.typing as npt
+from scipy.cluster.hierarchy import DisjointSet
 from skimage.graph import route_through_array
 
 from data.types import Centreline
@@ -95,28 +96,21 @@ def join_pieces(pieces: list[Centreline], cover: BoolArray, width: float,
         elif routes:
             rough.append((float(np.hypot(*(pb - pa))), a, b))
     cands.sort(key=lambda c: c[0])
-    parent = list(range(len(pieces)))
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
+    chains = DisjointSet(range(len(pieces)))
     link: dict[int, tuple[int, FloatArray]] = {}  # end -> (the end it joins, the gap to it)
     for _, a, b, gap in cands:
-        if a in link or b in link or root(a // 2) == root(b // 2):
+        if a in link or b in link or chains.connected(a // 2, b // 2):
             continue
-        parent[root(a // 2)] = root(b // 2)
+        chains.merge(a // 2, b // 2)
         link[a], link[b] = (b, gap), (a, gap[::-1])
     for chord, a, b in sorted(rough):  # after every smooth joint, the nearest ends first
-        if a in link or b in link or root(a // 2) == root(b // 2):
+        if a in link or b in link or chains.connected(a // 2, b // 2):
             continue
         r = _route(cover, ends[a][0], ends[b][0], width)
         if r is None or not _on(cover, r).all() or float(arclen(np.vstack(
                 [ends[a][0], r, ends[b][0]]))[-1]) > JOIN_ROUTE_STRETCH * chord + width:
             continue
-        parent[root(a // 2)] = root(b // 2)
+        chains.merge(a // 2, b // 2)
         link[a], link[b] = (b, r), (a, r[::-1])
     out = []
     done: set[int] = set()
