@@ -218,6 +218,16 @@ def trace_mask(
 # --- path assembly ---------------------------------------------------------------------------
 
 
+def _orphan(lane: Lane, lanes: dict[int, int], link: dict[Lane, Lane]) -> bool:
+    """Return whether ``lane`` is one of an edge's two lanes that no pairing enters at either
+    end while the other lane is paired: the second cable along it was never there (a lens
+    whose outer arm was lost), and walking it would only trace the edge again."""
+    eid, side, copy = lane
+    if lanes.get(eid, 1) != 2 or lane in link or (eid, 1 - side, copy) in link:
+        return False
+    return any((eid, s, 1 - copy) in link for s in (0, 1))
+
+
 def _assemble(g: SkeletonGraph, p: TraceParams) -> list[Strand]:
     """Resolve the crossing regions, then follow edges through their pairings into paths."""
     hws = [edge_halfwidth(g, e) for e in g.edges.values()]
@@ -249,6 +259,7 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[Strand]:
         return pts[sel] if sel.any() else pts[[len(pts) // 2]]
 
     used: dict[int, int] = {}  # edge id -> how many cables have been walked along it
+    walked: set[tuple[int, int]] = set()  # (edge id, lane) walked
     pieces: list[Strand] = []
 
     def full(eid: int) -> bool:
@@ -265,6 +276,7 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[Strand]:
         while True:
             eid, side, copy = lane
             used[eid] = used.get(eid, 0) + 1
+            walked.add((eid, copy))
             parts.append(here)
             out_lane = (eid, 1 - side, copy)
             nxt = link.get(out_lane)
@@ -292,7 +304,11 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[Strand]:
         for side in (0, 1):
             for copy in range(res.lanes.get(eid, 1)):
                 lane = (eid, side, copy)
-                if full(eid) or lane in link:
+                if full(eid) or lane in link or (eid, copy) in walked:
+                    continue
+                if _orphan(lane, res.lanes, link):
+                    used[eid] = used.get(eid, 0) + 1  # no second cable along it
+                    walked.add((eid, copy))
                     continue
                 pieces.append(walk(lane))
     # What is left are closed loops.

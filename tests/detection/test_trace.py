@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import cv2
 import numpy as np
 import numpy.typing as npt
@@ -17,6 +19,7 @@ from detection.trace import PHOTO_MASKS, trace_mask
 
 FloatArray = npt.NDArray[np.float64]
 T = np.linspace(0.0, 1.0, 2000)
+MASKS = Path(__file__).parent / "masks"
 
 
 def sine() -> FloatArray:
@@ -832,3 +835,22 @@ def test_two_thick_cables_kissing_side_by_side_are_not_crossed(bow: float) -> No
 def test_hidden_pixels_must_match_the_mask() -> None:
     with pytest.raises(ValueError, match=r"hidden must have the mask's shape \(20, 30\)"):
         trace_mask(np.zeros((20, 30), bool), hidden=np.zeros((20, 31), bool))
+
+
+def test_a_loop_lying_against_its_own_stem_is_traced_once() -> None:
+    # A white cable's contrast mask from a board photo (bench/detection.py seed 2026, scene
+    # 63, cropped round a small loop): the loop touches the stem as a lens whose outer arm
+    # beyond it is a stub cut by a component. The lens doubles the shared edge; the lane no
+    # pairing enters came back as the loop traced twice, once each way, cut off the cable.
+    m = cv2.imread(str(MASKS / "lens_stub.png"), cv2.IMREAD_GRAYSCALE) > 127
+    paths = trace_mask(m, params=PHOTO_MASKS)
+    for i, a in enumerate(paths):  # no path lies along another
+        for b in paths[:i]:
+            assert float(np.max(cKDTree(b.points_px).query(a.points_px)[0])) > 3.0
+    # the path of the stem (from the left edge, y 61) goes on all the way round the loop:
+    # through every eighth of the turn round its centre (55, 50)
+    stem = next(p for p in paths if min(abs(p.points_px[[0, -1], 1] - 61.0)) < 3.0)
+    d = stem.points_px - np.array([55.0, 50.0])
+    ring = d[(np.hypot(*d.T) > 6.0) & (np.hypot(*d.T) < 16.0)]
+    eighths = np.floor((np.arctan2(ring[:, 1], ring[:, 0]) + np.pi) / (np.pi / 4)) % 8
+    assert set(eighths.astype(int).tolist()) == set(range(8))
