@@ -12,6 +12,7 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
+from detection import bending, gaps
 from detection.bending import path_bending, turn_cost
 from detection.skeleton import build_graph
 from detection.thinning import clean_mask, skeletonise
@@ -854,3 +855,20 @@ def test_a_loop_lying_against_its_own_stem_is_traced_once() -> None:
     ring = d[(np.hypot(*d.T) > 6.0) & (np.hypot(*d.T) < 16.0)]
     eighths = np.floor((np.arctan2(ring[:, 1], ring[:, 0]) + np.pi) / (np.pi / 4)) % 8
     assert set(eighths.astype(int).tolist()) == set(range(8))
+
+
+def test_a_gap_through_a_bend_counts_the_mask_along_the_bridge_not_the_chord() -> None:
+    # A cable bending 90 degrees round a crossing region of radius 60 px, its ends either
+    # side: the chord between them cuts across the inside of the bend, off the mask, but the
+    # cubic the bridge draws follows the bend on it.
+    th = np.linspace(0.0, np.pi / 2, 400)
+    arc = np.stack([100 + 60 * np.cos(th), 100 + 60 * np.sin(th)], axis=1)  # (x, y)
+    m = render([arc], 16, (240, 240)) > 0
+    a, b = arc[0, ::-1], arc[-1, ::-1]  # rc
+    da, db = np.array([1.0, 0.0]), np.array([0.0, 1.0])  # rc, out of each piece, into the gap
+    chord = float(np.hypot(*(b - a)))
+    on = gaps._on_mask(m, a, b, da, db)
+    t = np.linspace(0.0, 1.0, 200)[:, None]
+    on_chord = bending.on_mask_share(m, a + t * (b - a)) * chord
+    assert on_chord < 0.5 * chord
+    assert on > 0.95 * chord
