@@ -133,7 +133,9 @@ def bridge(pieces: list[Strand], g: SkeletonGraph, *, max_gap_px: float,
         hidden = trim[ia] + trim[ib]
         if (gap_over_mask or cover is not None) and _angle(da, -db) <= 2.0 * max_turn:
             # (else no bridge anyway)
-            hidden = max(hidden, _on_mask(g.dt if cover is None else cover, pa, pb, da, db))
+            # under a cover the cable's way is not seen: its chord only
+            hidden = max(hidden, _on_mask(g.dt, pa, pb, da, db) if cover is None else
+                         _on_mask(cover, pa, pb))
         cost = _gap_cost(pa, da, pb, db, ha + hb, max_gap_px, max_turn, hidden)
         if cost is not None:
             cands.append((cost, float(np.hypot(*(pb - pa))), ia, wa, ib, wb))
@@ -192,17 +194,21 @@ def bridge(pieces: list[Strand], g: SkeletonGraph, *, max_gap_px: float,
 
 
 def _on_mask(dt: npt.NDArray[np.float32] | npt.NDArray[np.bool_], a: FloatArray,
-             b: FloatArray, da: FloatArray, db: FloatArray) -> float:
-    """Return how much (px) of the gap from rc ``a`` (leaving along ``da``) to rc ``b`` (left
-    along ``db``) lies on the mask: the most of the straight segment's length on it and of
-    the distance less the background along the cubic the bridge draws (a cable bending
-    through a crossing to a gap beyond it leaves the mask later than the chord does).
+             b: FloatArray, da: FloatArray | None = None, db: FloatArray | None = None
+             ) -> float:
+    """Return how much (px) of the gap from rc ``a`` to rc ``b`` lies on the mask: the length
+    of the straight segment on it; with the ends' directions out of their paths (``da``,
+    ``db``), the more of that and of the distance less the background along the cubic the
+    bridge draws (a cable bending through a crossing to a gap beyond it leaves the mask later
+    than the chord does).
 
     ``dt`` is the mask's (H, W) distance transform, 0 on the background, or the mask itself.
     """
     length = float(np.hypot(*(b - a)))
     t = np.linspace(0.0, 1.0, max(2, int(np.ceil(length)) + 1))[:, None]
     chord = on_mask_share(dt, a + t * (b - a)) * length
+    if da is None or db is None:
+        return chord
     pts = _hermite(a, da, b, -db)
     if len(pts) < 2:
         return chord
