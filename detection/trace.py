@@ -314,7 +314,8 @@ def _assemble(g: SkeletonGraph, p: TraceParams) -> list[Strand]:
     # What is left are closed loops.
     for eid in sorted(g.edges):
         while not full(eid):
-            pc = walk((eid, 0, used.get(eid, 0)))
+            pc = walk((eid, 0, next(c for c in range(res.lanes.get(eid, 1))
+                                    if (eid, c) not in walked)))
             pc.closed = True
             pc.factors.append(0.7)
             pieces.append(pc)
