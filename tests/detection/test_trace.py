@@ -12,7 +12,7 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial import cKDTree
 
 from data.types import Centreline
-from detection import bending, gaps
+from detection import gaps
 from detection.bending import path_bending, turn_cost
 from detection.skeleton import build_graph
 from detection.thinning import clean_mask, skeletonise
@@ -868,7 +868,6 @@ def test_a_gap_through_a_bend_counts_the_mask_along_the_bridge_not_the_chord() -
     da, db = np.array([1.0, 0.0]), np.array([0.0, 1.0])  # rc, out of each piece, into the gap
     chord = float(np.hypot(*(b - a)))
     on = gaps._on_mask(m, a, b, da, db)
-    t = np.linspace(0.0, 1.0, 200)[:, None]
-    on_chord = bending.on_mask_share(m, a + t * (b - a)) * chord
+    on_chord = gaps._on_mask(m, a, b)  # without the directions: the chord's share alone
     assert on_chord < 0.5 * chord
     assert on > 0.95 * chord
