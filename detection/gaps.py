@@ -133,9 +133,12 @@ def bridge(pieces: list[Strand], g: SkeletonGraph, *, max_gap_px: float,
         hidden = trim[ia] + trim[ib]
         if (gap_over_mask or cover is not None) and _angle(da, -db) <= 2.0 * max_turn:
             # (else no bridge anyway)
-            # under a cover the cable's way is not seen: its chord only
-            hidden = max(hidden, _on_mask(g.dt, pa, pb, da, db) if cover is None else
-                         _on_mask(cover, pa, pb))
+            # on the mask, the cable's way bends with the bridge; under a cover it is not
+            # seen: the chord only
+            if gap_over_mask:
+                hidden = max(hidden, _on_mask(g.dt, pa, pb, da, db))
+            if cover is not None:
+                hidden = max(hidden, _on_mask(cover, pa, pb))
         cost = _gap_cost(pa, da, pb, db, ha + hb, max_gap_px, max_turn, hidden)
         if cost is not None:
             cands.append((cost, float(np.hypot(*(pb - pa))), ia, wa, ib, wb))

@@ -70,6 +70,7 @@ _CUT_TOUCH = 0.8
 #: within this many widths of those (bench/trace.py --photo --mixed, 640x480 seeds 0-4: 1,307
 #: -> 1,347 of 1,602; 1.0 the same on seeds 0 / 1).
 JOIN_NEAR_WIDTHS = 0.5
+SQUARE5 = np.ones((5, 5), np.uint8)
 
 
 def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
@@ -129,8 +130,14 @@ def work_size(mask: BoolArray) -> tuple[int, int] | None:
 def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
     """Return the cables traced in a photo, and their mean width (pixels: area / length)."""
     target = parse_color(color)
-    masks = _auto_masks(img) if target is None else _class_masks(img, target)
+    standout = standout_mask(img)
+    masks = _auto_masks(img, standout) if target is None else _class_masks(img, target)
     masks = [fill_slits(m) for m in masks]
+    # What stands out of the background and is no cable's (a clip, a tunnel, a component)
+    # may lie over a cable: a gap across it does not count.
+    objects = standout & ~_rims(masks) if masks else standout
+    # ... not the thin slivers of shadow and rim along the cables
+    objects = cv2.morphologyEx(objects.view(np.uint8), cv2.MORPH_OPEN, SQUARE5) > 0
     # The mask tracer's own settings: the board pipeline's (``PHOTO_MASKS``: smoothed edges,
     # more holes filled) closed the gaps between close cables (bench/trace.py --photo,
     # 640x480 seeds 0-4: 806 -> 914 of 1,602; smoothing -29 and hole filling -31 of it on
@@ -139,14 +146,15 @@ def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
     paths = []
     for i, m in enumerate(masks):
         if len(masks) < 2:
-            paths += trace_mask(m)
+            paths += trace_mask(m, hidden=objects)
             continue
-        hidden = _others(masks, i)
+        hidden = _rims(masks[:i] + masks[i + 1:])
         # A cable left in pieces under others is joined across them, from ends next to them.
         width = mask_width(m)
         k = 2 * max(1, round(JOIN_NEAR_WIDTHS * width)) + 1
         near = cv2.dilate(hidden.view(np.uint8), np.ones((k, k), np.uint8)) > 0
-        paths += join_pieces(trace_mask(m, hidden=hidden), m | hidden, width, ends_at=near)
+        paths += join_pieces(trace_mask(m, hidden=hidden | objects), m | hidden, width,
+                             ends_at=near)
     area = sum(int(np.count_nonzero(m)) for m in masks)
     return paths, area / max(1e-9, sum(p.length_px for p in paths))
 
@@ -161,9 +169,9 @@ def _grown(hsv: UInt8Array, allowed: UInt8Array, cls: Colour, mask: BoolArray,
     return with_loose(hsv, allowed, cls, mask, min_area, LOOSE_GAIN, RIM_REACH_PX)
 
 
-def _others(masks: list[BoolArray], i: int) -> BoolArray:
-    """Return the pixels of every mask but the i-th, grown by their rims."""
-    union = np.logical_or.reduce([m for k, m in enumerate(masks) if k != i]).view(np.uint8)
+def _rims(masks: list[BoolArray]) -> BoolArray:
+    """Return the pixels of one or more masks grown by their rims."""
+    union = np.logical_or.reduce(masks).view(np.uint8)
     out: BoolArray = cv2.dilate(union, SQUARE3, iterations=LIT_REACH_PX) > 0
     return out
 
@@ -176,7 +184,7 @@ def _class_masks(img: UInt8Array, target: Colour) -> list[BoolArray]:
     return [_grown(hsv, allowed, c.cls, c.mask, min_area) for c in cands[:1]]
 
 
-def _auto_masks(img: UInt8Array) -> list[BoolArray]:
+def _auto_masks(img: UInt8Array, standout: BoolArray) -> list[BoolArray]:
     """Return one mask per cable-like colour class of a photo, and one of the other cables.
 
     The last holds the cable-like pixels that stand out of the background
@@ -203,11 +211,9 @@ def _auto_masks(img: UInt8Array) -> list[BoolArray]:
         out.append(_grown(hsv, allowed, c.cls, m, min_area))
     out += [_grown(hsv, allowed, cls, m, min_area)
             for cls, m in _cut_classes(hsv, allowed, taken, out, min_area, min_len, max_width)]
-    rest = standout_mask(img)
+    rest = standout.copy()
     if out:
-        # the found cables' pixels, their anti-aliased rims and cast shadows
-        found = np.logical_or.reduce(out).view(np.uint8)
-        rest &= ~(cv2.dilate(found, SQUARE3, iterations=LIT_REACH_PX) > 0)
+        rest &= ~_rims(out)  # the found cables' pixels, their anti-aliased rims and shadows
     m, score = cable_like(clean_parts(rest, min_area), min_len, 6.0, max_width,
                           min_hull_ratio=PHOTO_HULL_RATIO)
     share = int(np.count_nonzero(m)) / max(1, int(np.count_nonzero(rest)))

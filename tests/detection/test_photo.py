@@ -265,3 +265,20 @@ def test_a_cable_turning_under_one_of_another_colour_comes_back_whole() -> None:
     for c, tol in ((red, 8.0), (blue, 12.0)):  # half a width: bench/trace.py's test
         assert any(np.mean(cKDTree(c).query(p)[0] <= tol) >= 0.97
                    and np.mean(cKDTree(p).query(c)[0] <= tol) >= 0.97 for p in paths)
+
+
+def test_a_cable_under_a_clip_standing_out_of_the_table_is_one_path() -> None:
+    # A dark clip, 70 px along the cable, lies over it: the gap is longer than the tracer
+    # bridges over the table, but the clip stands out of the table and may hide the cable
+    # (as a tunnel on a task board does), by a named colour and by ``auto`` alike.
+    img = _table((150, 150, 150))
+    red = np.stack([40 + 560 * T, 240 + 40 * np.sin(2 * np.pi * T)], axis=1)
+    draw(img, red, RED, width=10)
+    clip = cv2.boxPoints(((320.0, 240.0), (70.0, 28.0), -24.0))
+    cv2.fillPoly(img, [np.round(clip).astype(np.int32)], (60, 60, 60))
+    for color in ("red", "auto"):
+        paths = [p.points_px for p in trace_image(img, color)]
+        assert len(paths) == 1, color
+        seen = red[np.hypot(red[:, 0] - 320, red[:, 1] - 240) > 40]
+        d, _ = cKDTree(paths[0]).query(seen)
+        assert float(d.max()) < 6.0, color

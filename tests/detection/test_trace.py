@@ -871,3 +871,16 @@ def test_a_gap_through_a_bend_counts_the_mask_along_the_bridge_not_the_chord() -
     on_chord = gaps._on_mask(m, a, b)  # without the directions: the chord's share alone
     assert on_chord < 0.5 * chord
     assert on > 0.95 * chord
+
+
+def test_hidden_pixels_that_hide_nothing_change_no_path() -> None:
+    # Four cables of bench/trace.py (seed 0, mask 100), one bending through a crossing region
+    # to a gap just beyond it: the gap is measured along the bridge's bend on the mask with
+    # or without ``hidden`` (it was measured along the chord alone whenever ``hidden`` was
+    # given, and the cable came back in two pieces).
+    m = cv2.imread(str(MASKS / "bend_gap.png"), cv2.IMREAD_GRAYSCALE) > 127
+    plain = trace_mask(m)
+    covered = trace_mask(m, hidden=np.zeros_like(m))
+    assert len(covered) == len(plain) == 3
+    for a, b in zip(plain, covered, strict=True):
+        np.testing.assert_allclose(a.points_px, b.points_px)
