@@ -176,6 +176,14 @@ def _rims(masks: list[BoolArray]) -> BoolArray:
     return out
 
 
+def _touching(pieces: BoolArray, near: BoolArray) -> BoolArray:
+    """Return the 8-connected pieces of a (H, W) bool mask that meet ``near``."""
+    labels = cv2.connectedComponents(pieces.view(np.uint8), connectivity=8)[1]
+    hit = np.unique(labels[near & pieces])
+    out: BoolArray = np.isin(labels, hit[hit > 0])
+    return out
+
+
 def _class_masks(img: UInt8Array, target: Colour) -> list[BoolArray]:
     """Return the mask of a named colour's cables in a photo (none or one)."""
     hsv, allowed, min_area, min_len, max_width = _setting(img)
@@ -197,18 +205,28 @@ def _auto_masks(img: UInt8Array, standout: BoolArray) -> list[BoolArray]:
     # A class whose pixels are mostly not cable-shaped, or in many pieces, is a texture's
     cands = [c for c in cands if c.share >= _MIN_SHARE and _pieces(c.mask) <= _MAX_PIECES]
     colours = [c for c in cands if c.cls is not CableColor.GREY] or cands[:1]
-    out: list[BoolArray] = []
-    taken: set[Colour] = set()
+    kept: list[tuple[Colour, BoolArray, BoolArray]] = []  # class, long pieces, short ones
     for c in colours:
         if c.score < AUTO_SHARE * colours[0].score:
             continue
-        taken.add(c.cls)
         # A cable's stretch between two cables crossing over it is a short piece of its
         # own: once the class is a cable's, its pieces as wide and at least
-        # ``_PIECE_ASPECT`` times as long are kept.
+        # ``_PIECE_ASPECT`` times as long are kept where they end at another class's cable
+        # or at anything else standing out of the background (not a block of the cable's
+        # colour lying on its own: a clip, a component).
         m, _ = cable_like(c.parts, min_len, 6.0, max_width, _PIECE_ASPECT,
                           extra_length_px=0.0, min_hull_ratio=PHOTO_HULL_RATIO)
-        out.append(_grown(hsv, allowed, c.cls, m, min_area))
+        kept.append((c.cls, c.mask, m & ~c.mask))
+    out: list[BoolArray] = []
+    for i, (cls, long, short) in enumerate(kept):
+        near = standout & ~_rims([long | short])
+        others = [lo | sh for j, (_, lo, sh) in enumerate(kept) if j != i]
+        if others:
+            near |= _rims(others)
+        # (the rims are left out of ``near``: a piece meets it this close)
+        near = cv2.dilate(near.view(np.uint8), SQUARE3, iterations=LIT_REACH_PX + 1) > 0
+        out.append(_grown(hsv, allowed, cls, long | _touching(short, near), min_area))
+    taken = {cls for cls, _, _ in kept}
     out += [_grown(hsv, allowed, cls, m, min_area)
             for cls, m in _cut_classes(hsv, allowed, taken, out, min_area, min_len, max_width)]
     rest = standout.copy()

@@ -282,3 +282,17 @@ def test_a_cable_under_a_clip_standing_out_of_the_table_is_one_path() -> None:
         seen = red[np.hypot(red[:, 0] - 320, red[:, 1] - 240) > 40]
         d, _ = cKDTree(paths[0]).query(seen)
         assert float(d.max()) < 6.0, color
+
+
+def test_a_short_block_of_the_cables_colour_is_no_cable() -> None:
+    # A red clip, 3.5 times as long as wide, beside a red cable: a short piece of a cable's
+    # colour is kept only where it ends at another colour's cable (the stretch of a cable
+    # between two crossing over it), not on its own.
+    img = _table((150, 150, 150))
+    red = np.stack([40 + 560 * T, 300 + 40 * np.sin(2 * np.pi * T)], axis=1)
+    draw(img, red, RED, width=10)
+    clip = cv2.boxPoints(((320.0, 120.0), (56.0, 16.0), 20.0))
+    cv2.fillPoly(img, [np.round(clip).astype(np.int32)], RED)
+    paths = [p.points_px for p in trace_image(img, "auto")]
+    assert len(paths) == 1
+    assert _covers(paths, red)
