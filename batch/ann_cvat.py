@@ -15,6 +15,9 @@ Shapes, all with ``source="auto"`` (pre-annotations):
 - ``<tag label="detection_failed">`` on images where detection failed, attributes
   ``reason`` (a FailureReason value) and ``detail``.
 
+``trace_cvat_xml`` writes what ``batch trace --cvat`` traced: one ``cable`` polyline per path
+(attribute ``confidence``; ``sequence`` empty, there is no board), longest first.
+
 Coordinates are file coordinates (top-left image corner at 0, 0), 3 decimals.
 """
 
@@ -38,7 +41,7 @@ from batch.annotate import (
     ShapeName,
     rotated_box,
 )
-from data.types import FailureReason
+from data.types import Centreline, FailureReason
 
 #: Label colours in the CVAT UI.
 _COLOURS = {BOARD_LABEL: "#3d8bfd", CABLE_LABEL: "#e8384f", FAILURE_LABEL: "#888888",
@@ -148,11 +151,37 @@ def _component_attrs(el: ET.Element, c: ComponentAnn) -> None:
 
 def cvat_xml(anns: Sequence[ImageAnn], task_name: str = "cable-routing") -> bytes:
     """Return the annotations as CVAT for images 1.1 XML (UTF-8 bytes)."""
-    root = ET.Element("annotations")
-    ET.SubElement(root, "version").text = "1.1"
-    _meta(root, task_name, len(anns))
+    root = _document(task_name, len(anns))
     for k, ann in enumerate(anns):
         _image(root, k, ann)
+    return _bytes(root)
+
+
+def trace_cvat_xml(images: Sequence[tuple[str, tuple[int, int], Sequence[Centreline]]],
+                   task_name: str = "cable-tracing") -> bytes:
+    """Return traced paths as CVAT for images 1.1 XML (UTF-8 bytes).
+
+    Args:
+        images: per image its name as the file refers to it, its (W, H) px and its paths.
+    """
+    root = _document(task_name, len(images))
+    for k, (name, (w, h), paths) in enumerate(images):
+        img = ET.SubElement(root, "image", id=str(k), name=name, width=str(w), height=str(h))
+        for p in paths:
+            el = _shape(img, "polyline", CABLE_LABEL, points=_pts(p.points_px))
+            _attr(el, "sequence", "")
+            _attr(el, "confidence", _f(p.confidence))
+    return _bytes(root)
+
+
+def _document(task_name: str, n_images: int) -> ET.Element:
+    root = ET.Element("annotations")
+    ET.SubElement(root, "version").text = "1.1"
+    _meta(root, task_name, n_images)
+    return root
+
+
+def _bytes(root: ET.Element) -> bytes:
     ET.indent(root, space="  ")
     out: bytes = ET.tostring(root, encoding="utf-8", xml_declaration=True)
     return out + b"\n"

@@ -1,9 +1,10 @@
-"""``batch trace IMAGE [--mask] [--color C] [--json]``: trace cable centrelines in one image."""
+"""``batch trace IMAGE... [--mask] [--color C] [--json] [--cvat FILE]``: trace cable centrelines."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -13,6 +14,8 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
+from batch.ann_cvat import trace_cvat_xml
+from batch.sinks import write_atomic
 from data.errors import InputError
 from data.types import Centreline
 from detection.cable import parse_color
@@ -38,6 +41,9 @@ def register(subparsers: Any) -> None:  # argparse's _SubParsersAction is privat
     p.add_argument("--color", default="auto",
                    help="cable colour for photos: auto, a name (red, blue, ...) or #rrggbb")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("--cvat", type=Path, metavar="FILE",
+                   help="also write the paths as CVAT for images 1.1 XML (one cable polyline "
+                        "per path), image names relative to the images' common folder")
     p.set_defaults(func=run)
 
 
@@ -201,9 +207,12 @@ def run(args: argparse.Namespace) -> int:
         parse_color(args.color)  # a bad colour is an error before any work
     many = len(args.image) > 1
     failed = 0
+    traced: list[tuple[str, tuple[int, int], list[Centreline]]] = []
+    root = _common_folder(args.image)
     for image in args.image:
         try:
-            paths, ms = _trace(image, args.mask, args.color)
+            paths, ms, size = _trace(image, args.mask, args.color)
+            traced.append((os.path.relpath(image.resolve(), root), size, paths))
         except InputError as err:
             if not many:
                 raise
@@ -222,17 +231,28 @@ def run(args: argparse.Namespace) -> int:
             print(f"  {i}: length {p.length_px:.1f} px, {len(p.points_px)} points, "
                   f"confidence {p.confidence:.2f}, "
                   f"from ({x0:.1f}, {y0:.1f}) to ({x1:.1f}, {y1:.1f})")
+    if args.cvat is not None:
+        write_atomic(args.cvat, trace_cvat_xml(traced))
     return EXIT_SOME_FAILED if failed else 0
 
 
-def _trace(image: Path, mask: bool, color: str) -> tuple[list[Centreline], float]:
-    """Return one image's paths and the time (ms) tracing them took, decoding aside."""
+def _common_folder(images: list[Path]) -> str:
+    """Return the deepest folder holding all ``images``."""
+    return os.path.commonpath([str(p.resolve().parent) for p in images])
+
+
+def _trace(image: Path, mask: bool, color: str
+           ) -> tuple[list[Centreline], float, tuple[int, int]]:
+    """Return one image's paths, the time (ms) tracing them took, decoding aside, and the
+    image's (W, H) px."""
     if mask:
         labels = read_labels(image)
         t0 = time.perf_counter()
         paths = trace_instances(labels)
+        shape = labels.shape
     else:
         img = read_photo(image)
         t0 = time.perf_counter()
         paths = trace_image(img, color)
-    return paths, (time.perf_counter() - t0) * 1e3
+        shape = img.shape
+    return paths, (time.perf_counter() - t0) * 1e3, (int(shape[1]), int(shape[0]))

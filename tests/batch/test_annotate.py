@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +37,7 @@ from data.errors import InputError
 from data.synth import render_scene, scene_truth
 from routing.encode import encode_path
 from routing.graph import build_graph
+from tests.batch.dm_reader import DATUMARO_SCRIPT, datumaro_python
 
 BOARD = load_board("nist-atb3")
 #: How far (px) a rect's corners may move when stored as a rotated box: a rectangle seen in
@@ -233,41 +232,8 @@ def test_coco_round_trip_and_pycocotools(scenes: tuple[Path, list[dict[str, Any]
         _assert_truth_close(got[f"scene_{k}"], want, ROUND_PX)
 
 
-def _datumaro_python() -> str:
-    env = os.environ.get("DATUMARO_PYTHON")
-    if env:
-        return env
-    try:
-        import datumaro  # noqa: F401
-    except ImportError:
-        pytest.skip("datumaro is not installed here; set DATUMARO_PYTHON to an interpreter "
-                    "that has it (its pins conflict with this project's opencv/pandas/pyarrow)")
-    return sys.executable
-
-
-_DATUMARO_SCRIPT = """
-import json, sys
-import datumaro as dm
-ds = dm.Dataset.import_from(sys.argv[1], "cvat")
-labels = ds.categories()[dm.AnnotationType.label]
-out = {"version": dm.__version__, "items": {}}
-for item in ds:
-    anns = []
-    for a in item.annotations:
-        d = {"type": a.type.name, "label": labels[a.label].name if a.label is not None else None,
-             "attributes": {k: v for k, v in a.attributes.items()}}
-        if a.type.name == "rotated_bbox":
-            d["box"] = [a.cx, a.cy, a.w, a.h, a.r]
-        elif hasattr(a, "points"):
-            d["points"] = [float(v) for v in a.points]
-        anns.append(d)
-    out["items"][item.id] = anns
-print(json.dumps(out))
-"""
-
-
 def test_datumaro_reads_cvat(scenes: tuple[Path, list[dict[str, Any]]]) -> None:
-    python = _datumaro_python()
+    python = datumaro_python()
     d, truths = scenes
     anns = _anns(truths)
     anns[1] = ImageAnn(anns[1].name, anns[1].size, anns[1].board, anns[1].board_corners_px,
@@ -275,7 +241,7 @@ def test_datumaro_reads_cvat(scenes: tuple[Path, list[dict[str, Any]]]) -> None:
                        "ambiguous_cable", "two comparable cables")
     xml = d / "datumaro.xml"
     xml.write_bytes(cvat_xml(anns))
-    res = subprocess.run([python, "-c", _DATUMARO_SCRIPT, str(xml)], capture_output=True,
+    res = subprocess.run([python, "-c", DATUMARO_SCRIPT, str(xml)], capture_output=True,
                          text=True, timeout=120, check=False)
     assert res.returncode == 0, res.stderr[-2000:]
     got = json.loads(res.stdout.strip().splitlines()[-1])

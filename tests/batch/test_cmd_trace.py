@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -11,7 +14,9 @@ import numpy.typing as npt
 import pytest
 from scipy.spatial import cKDTree
 
+from batch.annotate import FILE_OFFSET
 from batch.cli import main
+from tests.batch.dm_reader import DATUMARO_SCRIPT, datumaro_python
 
 FloatArray = npt.NDArray[np.float64]
 T = np.linspace(0.0, 1.0, 2000)
@@ -199,3 +204,55 @@ def _follows(paths: list[FloatArray], c: FloatArray) -> bool:
     """Whether one path runs along the curve from end to end (within 6 px, its kinks cut)."""
     return any(cKDTree(c).query(p)[0].max() < 6.0 and cKDTree(p).query(c)[0].max() < 8.0
                for p in paths)
+
+
+
+def _traced_to_cvat(tmp_path: Path, capsys: pytest.CaptureFixture[str]
+                    ) -> tuple[Path, dict[str, Any]]:
+    """Trace two masks in two folders and an unreadable file with --json --cvat; return the
+    CVAT file and the JSON documents by image file name.
+
+    The layout is a CVAT task's: ``annotations.xml`` beside the ``images`` folder.
+    """
+    images = tmp_path / "images"
+    (images / "a").mkdir(parents=True)
+    (images / "b").mkdir()
+    one = mask_file(images / "a", [loop()])
+    two = write(images / "b" / "two.png", _two_cables((255, 255), (480, 640)))
+    bad = images / "b" / "bad.png"
+    bad.write_text("not an image")
+    out = tmp_path / "annotations.xml"
+    assert main(["trace", str(one), str(bad), str(two), "--mask", "--json",
+                 "--cvat", str(out)]) == 3
+    docs = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    return out, {Path(d["image"]).name: d for d in docs}
+
+
+def test_cvat_file_holds_every_path_of_every_image_read(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, docs = _traced_to_cvat(tmp_path, capsys)
+    images = ET.parse(out).getroot().findall("image")
+    # named relative to the images' common folder; the unreadable file is left out
+    assert [(i.get("name"), i.get("width"), i.get("height")) for i in images] == [
+        ("a/mask.png", "640", "480"), ("b/two.png", "640", "480")]
+    for img, name in zip(images, ("mask.png", "two.png"), strict=True):
+        lines = img.findall("polyline")
+        paths = docs[name]["paths"]
+        assert [el.get("label") for el in lines] == ["cable"] * len(paths)
+        for el, p in zip(lines, paths, strict=True):
+            pts = np.array([xy.split(",") for xy in el.get("points", "").split(";")], float)
+            np.testing.assert_allclose(pts - FILE_OFFSET, p["points_px"], atol=0.01)
+            conf = {a.get("name"): a.text for a in el.findall("attribute")}["confidence"]
+            assert float(conf or "nan") == pytest.approx(p["confidence"], abs=1e-3)
+
+
+def test_datumaro_reads_the_traced_cvat_file(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    python = datumaro_python()
+    out, _ = _traced_to_cvat(tmp_path, capsys)
+    res = subprocess.run([python, "-c", DATUMARO_SCRIPT, str(out)], capture_output=True,
+                         text=True, timeout=120, check=False)
+    assert res.returncode == 0, res.stderr[-2000:]
+    items = json.loads(res.stdout.strip().splitlines()[-1])["items"]
+    assert {k: [(a["type"], a["label"]) for a in v] for k, v in items.items()} == {
+        "a/mask": [("polyline", "cable")], "b/two": [("polyline", "cable")] * 2}
