@@ -70,7 +70,6 @@ _CUT_TOUCH = 0.8
 #: within this many widths of those (bench/trace.py --photo --mixed, 640x480 seeds 0-4: 1,307
 #: -> 1,347 of 1,602; 1.0 the same on seeds 0 / 1).
 JOIN_NEAR_WIDTHS = 0.5
-SQUARE5 = np.ones((5, 5), np.uint8)
 
 
 def trace_image(image_bgr: UInt8Array, color: str = "auto") -> list[Centreline]:
@@ -136,8 +135,6 @@ def _trace(img: UInt8Array, color: str) -> tuple[list[Centreline], float]:
     # What stands out of the background and is no cable's (a clip, a tunnel, a component)
     # may lie over a cable: a gap across it does not count.
     objects = standout & ~_rims(masks) if masks else standout
-    # ... not the thin slivers of shadow and rim along the cables
-    objects = cv2.morphologyEx(objects.view(np.uint8), cv2.MORPH_OPEN, SQUARE5) > 0
     # The mask tracer's own settings: the board pipeline's (``PHOTO_MASKS``: smoothed edges,
     # more holes filled) closed the gaps between close cables (bench/trace.py --photo,
     # 640x480 seeds 0-4: 806 -> 914 of 1,602; smoothing -29 and hole filling -31 of it on
