@@ -58,7 +58,7 @@ BEAM = 300
 #: A piece end this close (mm) to a tunnel entrance is taken to run into that tunnel.
 TUNNEL_END_MM = 12.0
 #: Two ends leaving the board closer than this (mm) are one cable that left and came back.
-REJOIN_MM = 150.0
+REJOIN_MM = 250.0
 
 
 @dataclass

@@ -256,6 +256,15 @@ def segment_cable(
         return Failure(FailureReason.AMBIGUOUS_CABLE,
                        f"two cable-like colours: {_name(best.cls)} and {_name(rivals[0].cls)}")
     mask = with_loose(hsv, allowed, best.cls, best.mask, min_area)
+    if target is CableColor.BLACK:
+        # A black cable in bright light is dark grey: the strict class keeps only its shaded
+        # stretches, and where a component cuts it the rest touches none of them. Its loose
+        # pieces that are cable-shaped on their own are the cable too (bench/detection.py:
+        # seed 2026 +1 scene of 200, seed 11 +1 of 100, seed 7 the same; a black cable's
+        # loose window on the light board is its own and the components' shadows).
+        loose = clean_parts(cv2.bitwise_and(class_mask(hsv, best.cls, True), allowed)
+                            .view(np.bool_), min_area)
+        mask = mask | cable_like(loose, min_len, 6.0, max_width)[0]
     if max_cables is not None and count_paths:
         # A gap (the cable under a component) is likelier than a second cable: bridge wide.
         paths = trace_mask(mask, params=replace(PHOTO_MASKS,

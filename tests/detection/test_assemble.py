@@ -62,3 +62,19 @@ def test_an_end_at_one_mouth_joins_a_piece_beyond_the_other_one() -> None:
     back = Piece(np.array([[200.0, 150.0], [370.0, 150.0]]), 0.9)
     assert len(assemble([a, back], SIZE, [tunnel])) == 2
 
+
+
+def test_pieces_that_leave_the_board_far_apart_are_one_cable_through_the_outside() -> None:
+    # A cable comes onto the board at the left edge, leaves it, runs 160 mm along the table
+    # and comes back 160 mm further along the same edge (board scene 152 of seed 2026: one
+    # cable, found as two comparable ones). Both pieces' edge ends leave the board.
+    a = Piece(np.array([[40.0, 30.0], [20.0, 30.0], [0.0, 30.0]]), 0.9, [False, True])
+    b = Piece(np.array([[0.0, 190.0], [25.0, 190.0], [45.0, 190.0]]), 0.9, [True, False])
+    paths = assemble([a, b], SIZE, [])
+    assert len(paths) == 1
+    assert paths[0].length > 85.0
+    assert paths[0].leaves == [False, False]  # both ends on the board, the middle outside
+    assert float(paths[0].mm[:, 0].min()) < 0.0
+    # the same two pieces 300 mm apart along the board's edge: two cables
+    far = Piece(np.array([[0.0, 330.0], [25.0, 330.0], [45.0, 330.0]]), 0.9, [True, False])
+    assert len(assemble([a, far], SIZE, [])) == 2

@@ -19,7 +19,7 @@ from detection.cable import (
 from detection.contrast import board_contrast
 from detection.shadows import cast_shadows
 from detection.trace import trace_mask
-from tests.detection.drawing import BLUE, RED, board, curve, draw
+from tests.detection.drawing import BLUE, RED, T, board, curve, draw
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -277,3 +277,23 @@ def test_contrast_cable_moved_off_its_shadow_onto_the_cable() -> None:
     assert paths
     offset = cKDTree(c).query(paths[0].points_px)[0]
     assert float(np.median(offset)) < 4.0  # 6 px where it is not moved
+
+
+def test_a_black_cable_in_bright_light_is_found_beyond_a_component() -> None:
+    # Dark grey (V 70, in the loose black class only) but for a shaded stretch (V 30) on the
+    # left; a component across it at x 250-270 parts the two: the grey stretch touches no
+    # strict pixel, and is cable-shaped on its own.
+    img = board()
+    c = np.stack([60 + 520 * T, 200 + 80 * T**2], axis=1)
+    truth = draw(img, c, (70, 70, 70))
+    shaded = truth.copy()
+    shaded[:, 200:] = False
+    img[shaded] = (30, 30, 30)
+    exclude = np.zeros(truth.shape, np.bool_)
+    exclude[:, 250:270] = True
+    mask = segment_cable(img, "black", exclude=exclude, max_cables=None)
+    assert not isinstance(mask, Failure)
+    grey = truth & ~exclude
+    grey[:, :270] = False
+    assert (mask & grey).sum() / grey.sum() > 0.9
+    assert (mask & ~truth).sum() < 0.05 * truth.sum()  # not the board's dark holes
