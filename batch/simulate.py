@@ -34,6 +34,7 @@ from routing.levenshtein import warm_up
 from routing.lookahead import choose_move
 from routing.moves import lay_step, next_paper_move
 from routing.planner import plan
+from routing.rules import RuleMemory, choose_rule_move
 from routing.predict import (
     GeometricPredictor,
     PhysicsPredictor,
@@ -63,6 +64,7 @@ class PlannerKind(StrEnum):
     LOOKAHEAD = "lookahead"  # cheapest predicted result, by a mis-set cable model
     LOOKAHEAD_ORACLE = "lookahead-oracle"  # the same, predicted by the world's own physics
     LOOKAHEAD_GEO = "lookahead-geo"  # cheapest predicted result, by the geometric rope model
+    RULES = "rules"  # the lookahead's move kinds ranked by rules and memory; no model
 
 
 class Perception(StrEnum):
@@ -207,6 +209,7 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
     prev_cost = math.inf
     last: Move | None = None
     laying = True  # the lay planner lays once (after putting an end in place)
+    memory = RuleMemory()  # the rules planner's record of what each move did
     while True:
         current = observer.observe(sim)
         if isinstance(current, str):
@@ -222,10 +225,12 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
         result = plan(graph, current, goal)
         if last is not None and prev is not None and result.cost >= prev_cost:
             tabu.setdefault(prev, set()).add(last.place_key())
+        if last is not None and prev is not None:
+            memory.record(prev, last, prev_cost, result.cost)
         laying = laying and (last is None or last.label != "lay")
         move, predicted, n_cand = _choose(exp.planner, graph, result, current, goal, failed,
                                           predictor, tabu.get(current.sequence, set()), laying,
-                                          stuck=tabu.keys())
+                                          stuck=tabu.keys(), memory=memory)
         cpu_ns = time.thread_time_ns() - t_cpu  # the CPU interval inside the wall one
         routing_ms.append((time.perf_counter_ns() - t) / 1e6)
         routing_cpu_ms.append(cpu_ns / 1e6)
@@ -268,8 +273,8 @@ def _run(exp: Experiment, res: Result, keep_frames: bool) -> None:
 def _choose(planner: PlannerKind, graph: RegionGraph, result: Plan, current: Encoding,
             goal: Encoding, failed: set[tuple[int, ...]], predictor: Predictor,
             tabu: set[PlaceKey],
-            laying: bool, stuck: Collection[tuple[int, ...]] = ()
-            ) -> tuple[Move | None, float | None, int]:
+            laying: bool, stuck: Collection[tuple[int, ...]] = (),
+            memory: RuleMemory | None = None) -> tuple[Move | None, float | None, int]:
     """Return (move, predicted remaining cost, candidates scored) for the planner."""
     if result.done:
         return None, None, 0
@@ -280,6 +285,9 @@ def _choose(planner: PlannerKind, graph: RegionGraph, result: Plan, current: Enc
         # then the paper's moves
         move = lay_step(result, current, goal, tabu) if laying else None
         return (move or next_paper_move(result, current, failed)), None, 1
+    if planner is PlannerKind.RULES:
+        rule = choose_rule_move(graph, result, current, goal, failed, memory or RuleMemory())
+        return (None, None, 0) if rule is None else (rule.move, None, rule.candidates)
     choice = choose_move(graph, result, current, goal, failed, predict=predictor, tabu=tabu,
                          stuck=stuck)
     if choice is None:
