@@ -77,7 +77,10 @@ def register(sub: Any) -> None:
                         "other candidates, predicted with a cable model whose "
                         "parameters differ from the world's), lookahead-oracle (predicts "
                         "with the world's own physics: an upper bound), lookahead-geo "
-                        "(geometric rope model); comma-separated: run on the same "
+                        "(geometric rope model), rules (the lookahead's lay, thread, "
+                        "unthread and local moves ranked by rules and switched by the "
+                        "closed loop's memory of what did not help; no model); "
+                        "comma-separated: run on the same "
                         "experiments, compared side by side")
     p.add_argument("--max-actions", type=int, default=30)
     p.add_argument("--arms", type=int, default=3, choices=(1, 2, 3),

@@ -34,7 +34,6 @@ from routing.levenshtein import warm_up
 from routing.lookahead import choose_move
 from routing.moves import lay_step, next_paper_move
 from routing.planner import plan
-from routing.rules import RuleMemory, choose_rule_move
 from routing.predict import (
     GeometricPredictor,
     PhysicsPredictor,
@@ -42,6 +41,7 @@ from routing.predict import (
     execute,
     oracle_predictor,
 )
+from routing.rules import RuleMemory, choose_rule_move
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -1,199 +1,88 @@
 """A model-free planner: the lookahead's move kinds ranked by rules, switched by memory.
 
-No physics and no prediction: :func:`choose_rule_move` offers, in a fixed order that depends
-on the plan (its cost, whether the edits lie at one end, whether the goal has a tunnel the
-cable misses), the moves of ``routing.moves`` and takes the first one that the closed loop
-has not seen fail from the same sequence (``tabu``: made from it and did not lower the
-cost; ``failed``: changed nothing). So one lay moves a far cable onto the goal path, a
-finish lays a wrong end again, a thread leads an end through a missed tunnel, and when one
-kind fails from a state the next kind is tried.
+No physics and no prediction. :func:`choose_rule_move` offers the moves of
+``routing.moves`` and ``routing.rule_moves`` in an order fixed by the plan (its cost, whether
+the cable runs through a tunnel the goal does not pass, misses one it does, or runs through
+one it does) and takes the first that the closed loop has not seen fail from the same
+sequence (:class:`RuleMemory`): a kind of move that failed twice goes after the others. So
+a dropped cable is laid along the whole goal path, a missed tunnel is threaded and the end
+led on along the goal, a tunnel the goal does not pass is pulled out, and near the goal the
+plan's own actions, finishes and end drags, held inside the goal tunnels, do the rest.
 """
 
 from __future__ import annotations
 
-import itertools
-import json
 import math
-import os
 from collections import Counter
 from collections.abc import Callable, Collection, Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Any
-
-import numpy as np
 
 from data.board import XY
 from data.types import TABU_MM, Encoding, Move, Plan, RegionGraph
-from routing.levenshtein import align
 from routing.moves import (
     ANCHOR_COST,
-    END_GRASP_MM,
-    LAY_SLACK_MM,
-    LAY_STEP_MM,
     MAX_HOLDS,
     REACH_MARGIN,
-    THREAD_BEYOND_MM,
-    _point,
-    _points,
     arc_position,
     finish_moves,
-    lay_moves,
-    matched_goal_path,
     multi_moves,
     next_paper_move,
     thread_move,
     tunnel_anchors,
 )
-from routing.predict import arc_lengths
+from routing.rule_moves import lay_moves, passages, relay_moves, thread_on, unthread_moves
 
-CFG: dict[str, Any] = {"lay_cost": 5.0, "kind_fail": 2, "similar_mm": 25.0,
-                       "plain_far": "lay,paper,finish,end", "plain_near": "paper,finish,end,lay",
-                       "held_far": "paper,end,finish,lay", "held_near": "paper,finish,end,lay",
-                       "missing": "thread,lay", "rotate": True, "thread_on": True,
-                       "anchor_first": True, "max_candidates": 99}
-CFG.update(json.loads(os.environ.get("RULES_CFG", "{}")))
-
-#: An unthread pulls the short side's end this far (mm) beyond the tunnel's far mouth.
-UNTHREAD_MARGIN_MM = 30.0
-#: It picks the cable this far (mm) outside the far mouth (the stretch under a tunnel is
-#: never lifted).
-UNTHREAD_PICK_MM = 8.0
-
-
-def unthread_moves(graph: RegionGraph, current: Encoding, goal: Encoding) -> list[Move]:
-    """Return moves that pull the cable out of each tunnel the goal does not pass.
-
-    Lays cannot do it: the stretch under a tunnel is never lifted, a lay loops round it. The
-    cable is picked just outside the mouth on the side of its longer part and pulled along
-    the tunnel's axis, away from it, until the short part's end has come through.
-    """
-    want = {graph.tunnel(v).component_id for v in goal.sequence if graph.is_tunnel(v)}
-    seq, spans = current.sequence, current.spans_mm
-    length = float(current.arc_mm[-1])
-    out = []
-    for k in range(len(seq) - 1):
-        a, b = seq[k], seq[k + 1]
-        if not (graph.is_tunnel(a) and graph.tunnel(a).twin == b) \
-                or graph.tunnel(a).component_id in want:
-            continue
-        s_a, s_b = float(spans[k].mean()), float(spans[k + 1].mean())
-        pa, pb = np.asarray(graph.tunnel(a).xy), np.asarray(graph.tunnel(b).xy)
-        if s_a <= length - s_b:  # the head's side is shorter: pull towards b's side
-            near, far, s_far, short, sign = pa, pb, s_b, s_b, 1.0
-        else:
-            near, far, s_far, short, sign = pb, pa, s_a, length - s_a, -1.0
-        u = (far - near) / max(float(np.hypot(*(far - near))), 1e-9)
-        pick = current.point_at(s_far + sign * UNTHREAD_PICK_MM)
-        place = far + u * (short + UNTHREAD_MARGIN_MM)
-        out.append(Move(pick, (float(place[0]), float(place[1])), (), "unthread", "multi"))
-    return out
-
-
-def relay_moves(graph: RegionGraph, plan: Plan, current: Encoding,
-                goal: Encoding) -> list[Move]:
-    """Return moves that lay each wrong side again from a goal tunnel the cable runs through.
-
-    A finish (``routing.moves.finish_moves``) from the tunnel rather than from an end's run of
-    matches: the cable is held midway through the tunnel and the end on a side with edits is
-    led along the goal path from the tunnel to the goal's end on that side; a lay of the
-    whole cable would pull it out of the tunnel. Sides with more edits first.
-    """
-    _, _, ops = align(plan.current, plan.matched_goal, tunnel_min=graph.n_regions,
-                      bidirectional=False)
-    rows: list[list[int]] = ops.tolist()
-    gpath, gspans = matched_goal_path(plan, goal)
-    cpath, cspans = current.path_mm, current.spans_mm
-    c_len, g_len = float(current.arc_mm[-1]), float(arc_lengths(gpath)[-1])
-    seq = plan.current
-    out: list[tuple[int, Move]] = []
-    for r, (row, nxt) in enumerate(itertools.pairwise(rows)):
-        i, j = row[1], row[2]
-        if row[0] != 0 or nxt[0] != 0 or not graph.is_tunnel(seq[i]) \
-                or graph.tunnel(seq[i]).twin != seq[nxt[1]]:
-            continue
-        s_c = 0.5 * (float(cspans[i].mean()) + float(cspans[nxt[1]].mean()))
-        s_g = 0.5 * (float(gspans[j].mean()) + float(gspans[nxt[2]].mean()))
-        before = sum(x[3] for x in rows[:r])
-        after = sum(x[3] for x in rows[r + 2:])
-        for edits, cp, gp, sc, sg in ((after, cpath, gpath, s_c, s_g),
-                                      (before, cpath[::-1].copy(), gpath[::-1].copy(),
-                                       c_len - s_c, g_len - s_g)):
-            if edits <= 0:
-                continue
-            stop = min(g_len - END_GRASP_MM, sg + (c_len - sc) - LAY_SLACK_MM)
-            via = _points(gp, np.arange(sg + LAY_STEP_MM, stop - LAY_STEP_MM, LAY_STEP_MM))
-            out.append((edits, Move(_point(cp, c_len - END_GRASP_MM), _point(gp, stop),
-                                    (_point(cp, sc),), "relay", "multi", via)))
-    out.sort(key=lambda t: -t[0])
-    return [m for _, m in out]
-
-
-#: A thread-on leaves the tunnel along its axis for this far (mm) before joining the goal path.
-THREAD_OUT_MM = 20.0
-
-
-def thread_on(graph: RegionGraph, plan: Plan, goal: Encoding, thread: Move) -> Move:
-    """Return ``thread`` continued beyond the tunnel along the goal path to the goal's end.
-
-    ``routing.moves.thread_move`` lays the end 45 mm beyond the far mouth: the next move on
-    the rest of the cable often pulls that short stretch back out. Led on to the end of
-    the goal (the threaded end is the one with fewer goal elements beyond the tunnel), the
-    stretch beyond the tunnel is in place and long.
-    """
-    g = plan.matched_goal
-    gpath, gspans = matched_goal_path(plan, goal)
-    g_len = float(arc_lengths(gpath)[-1])
-    have = {graph.tunnel(v).component_id for v in plan.current if graph.is_tunnel(v)}
-    for j in range(len(g) - 1):
-        a, b = g[j], g[j + 1]
-        if not (graph.is_tunnel(a) and graph.tunnel(a).twin == b) \
-                or graph.tunnel(a).component_id in have:
-            continue
-        if j < len(g) - 2 - j:  # out by a's mouth, on towards the goal's start
-            s0 = float(gspans[j, 0]) - THREAD_OUT_MM
-            s = np.arange(s0, END_GRASP_MM + LAY_STEP_MM, -LAY_STEP_MM)
-            end = END_GRASP_MM
-        else:
-            s0 = float(gspans[j + 1, 1]) + THREAD_OUT_MM
-            s = np.arange(s0, g_len - END_GRASP_MM - LAY_STEP_MM, LAY_STEP_MM)
-            end = g_len - END_GRASP_MM
-        lead, beyond = np.asarray(thread.via_mm[-1]), np.asarray(thread.place_mm)
-        u = (beyond - lead) / max(float(np.hypot(*(beyond - lead))), 1e-9)
-        axis = beyond - u * (THREAD_BEYOND_MM - THREAD_OUT_MM)  # on the axis past the mouth
-        out = (*thread.via_mm, (float(axis[0]), float(axis[1])), *_points(gpath, s))
-        return Move(thread.pick_mm, _point(gpath, end), (), "thread", "multi", out)
-    return thread
-
-
-#: Thread leads (mm) in the order tried: 140 mm lowered the world's cost most often.
+#: Above this plan cost (and for the first action) the whole cable is moved first: a lay,
+#: or a thread when the goal has a tunnel the cable misses.
+LAY_COST = 5.0
+#: A kind of move that did not lower the cost this many times goes after the others.
+KIND_FAILURES = 2
+#: Two moves from one sequence are the same when their place points (or, for moves that
+#: lead a free end along a path, their picked ends) are this close (mm): the cable lies a
+#: few mm differently each time a sequence comes back, and so do the derived points.
+SIMILAR_MM = 25.0
+#: Thread leads (mm), tried in turn as threads fail: 140 mm lowered the world's cost most
+#: often (docs/simulation.md, eighth session).
 RULE_LEADS_MM = (140.0, 80.0, 50.0, 15.0)
+
+#: Move kinds in the order tried, per situation: far (cost above ``LAY_COST``, or the first
+#: action) or near, the cable through a goal tunnel (held) or not (plain). A goal tunnel the
+#: cable misses puts ``MISSING`` first; a tunnel the goal does not pass puts ``unthread``
+#: before all. The kinds not named follow.
+ORDERS = {
+    ("plain", True): ("lay", "paper", "finish", "end"),
+    ("plain", False): ("paper", "finish", "end", "lay"),
+    ("held", True): ("paper", "end", "finish", "lay"),
+    ("held", False): ("paper", "finish", "end", "lay"),
+}
+MISSING = ("thread", "lay")
+KINDS = ("unthread", "thread", "relay", "lay", "finish", "paper", "end")
+
 #: Moves that lead a free end along a path: the same move when they pick the same end.
 _LEADS = frozenset({"lay", "relay", "finish", "thread"})
-#: Kinds of move, for the memory (plan actions with and without holds are one kind).
+#: Labels counted as one kind (a plan action with or without holds, an end or stretch drag).
 _KIND = {"free": "paper", "stretch": "end", "lay-start": "lay"}
 
 
-def _kind(label: str) -> str:
+def move_kind(label: str) -> str:
+    """Return the kind of move a ``Move.label`` belongs to (one of ``KINDS``, or the label)."""
     return _KIND.get(label, label)
 
 
-def _similar(a: Move, b: Move) -> bool:
+def similar(a: Move, b: Move) -> bool:
     """Return whether two moves from one sequence are the same move (cable moved a little)."""
     if a.label != b.label or len(a.holds_mm) != len(b.holds_mm):
         return False
-    near = float(CFG["similar_mm"])
-    if math.dist(a.place_mm, b.place_mm) <= near:
+    if math.dist(a.place_mm, b.place_mm) <= SIMILAR_MM:
         return True
-    return a.label in _LEADS and math.dist(a.pick_mm, b.pick_mm) <= near
+    return a.label in _LEADS and math.dist(a.pick_mm, b.pick_mm) <= SIMILAR_MM
 
 
 @dataclass
 class RuleMemory:
     """What the closed loop saw: per sequence, the moves made from it that did not help.
 
-    ``record`` after each executed move; a move is not offered again from a sequence where a
-    similar one (same label and holds, place or picked end within ``similar_mm``) did not
-    lower the cost, and a kind that failed ``kind_fail`` times goes after the others.
+    Call :meth:`record` after each executed move, with the plan costs before and after it.
     """
 
     failures: dict[tuple[int, ...], list[Move]] = field(default_factory=dict)
@@ -206,24 +95,18 @@ class RuleMemory:
         self.moves += 1
         if cost_after >= cost_before:
             self.failures.setdefault(sequence, []).append(move)
-            self.kind_failures[_kind(move.label)] += 1
+            self.kind_failures[move_kind(move.label)] += 1
 
     def failed(self, sequence: tuple[int, ...], move: Move) -> bool:
-        """Return whether a move like ``move`` did not lower the cost from ``sequence``."""
-        return any(_similar(m, move) for m in self.failures.get(sequence, ()))
-
-
-def _tunnels(graph: RegionGraph, seq: tuple[int, ...]) -> set[str]:
-    """Return the components of the tunnels ``seq`` passes through (entrance to entrance)."""
-    return {graph.tunnel(a).component_id for a, b in itertools.pairwise(seq)
-            if graph.is_tunnel(a) and graph.tunnel(a).twin == b}
+        """Return whether a move :func:`similar` to ``move`` did not help from ``sequence``."""
+        return any(similar(m, move) for m in self.failures.get(sequence, ()))
 
 
 class _Reach:
-    """The holds a move can keep on one cable, its points' arc positions memoised.
+    """The holds a move can keep on one cable, the points' arc positions memoised.
 
-    The same as ``routing.moves.reachable_holds`` and ``anchored``: a plan's actions share
-    their fixed points, and an arc position costs tens of microseconds.
+    The same rule as ``routing.moves.reachable_holds`` and ``anchored``: a plan's actions
+    share their fixed points, and an arc position costs tens of microseconds.
     """
 
     def __init__(self, current: Encoding) -> None:
@@ -251,35 +134,50 @@ class _Reach:
 
     def paper(self, plan: Plan) -> Iterator[Move]:
         for a in plan.actions:
-            yield Move(a.pick_mm, a.place_mm,
-                       self.holds(a.pick_mm, a.place_mm, (a.fixed_before_mm, a.fixed_after_mm)),
-                       "paper", a.kind.value)
+            holds = self.holds(a.pick_mm, a.place_mm, (a.fixed_before_mm, a.fixed_after_mm))
+            yield Move(a.pick_mm, a.place_mm, holds, "paper", a.kind.value)
+
+
+def kind_order(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
+               memory: RuleMemory) -> list[str]:
+    """Return the move kinds in the order :func:`rule_moves` offers them."""
+    far = plan.cost > LAY_COST or memory.moves == 0
+    have = {c for _, c in passages(graph, plan.current)}
+    want = {c for _, c in passages(graph, goal.sequence)}
+    order = list(ORDERS[("held" if have & want else "plain", far)])
+    if want - have:
+        order = [*MISSING, *order]
+    order = ["unthread", *dict.fromkeys(order)]
+    order += [k for k in KINDS if k not in order]
+    order.sort(key=lambda k: memory.kind_failures[k] >= KIND_FAILURES)  # stable
+    return order
 
 
 def rule_moves(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
                memory: RuleMemory) -> Iterator[Move]:
-    """Yield the candidate moves in the order the rules rank them (lazily)."""
-    anchors_all = tunnel_anchors(graph, current, goal)
-    reach = _Reach(current)
+    """Yield the candidate moves in the order the rules rank them (lazily).
+
+    Within a kind, a move comes first with the cable also held inside the goal tunnels it
+    runs through (at a plan cost of at most ``ANCHOR_COST``; a relay always), then as it is.
+    """
+    anchors_all = tunnel_anchors(graph, current, goal) if current.sequence else ()
     anchors = anchors_all if plan.cost <= ANCHOR_COST else ()
+    reach = _Reach(current)
 
     def with_anchors(moves: Iterable[Move]) -> Iterator[Move]:
         for m in moves:
             a = reach.anchored(m, anchors_all if m.label == "relay" else anchors)
-            if not CFG["anchor_first"]:
-                yield m
             if a is not None:
                 yield a
-            if CFG["anchor_first"]:
-                yield m
+            yield m
 
     def threads() -> Iterator[Move]:
-        k = memory.kind_failures["thread"] % len(RULE_LEADS_MM) if CFG["rotate"] else 0
+        k = memory.kind_failures["thread"] % len(RULE_LEADS_MM)
         for lead in RULE_LEADS_MM[k:] + RULE_LEADS_MM[:k]:
             t = thread_move(graph, plan, current, lead)
             if t is None:
                 return
-            yield thread_on(graph, plan, goal, t) if CFG["thread_on"] else t
+            yield thread_on(graph, plan, goal, t)
 
     kinds: dict[str, Callable[[], Iterator[Move]]] = {
         "unthread": lambda: iter(unthread_moves(graph, current, goal)),
@@ -290,19 +188,7 @@ def rule_moves(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding
         "paper": lambda: with_anchors(reach.paper(plan)),
         "end": lambda: with_anchors(multi_moves(graph, plan, current, goal)),
     }
-    far = plan.cost > float(CFG["lay_cost"]) or memory.moves == 0
-    missing = bool(_tunnels(graph, plan.goal) - _tunnels(graph, plan.current))
-    if anchors_all:
-        order = str(CFG["held_far"] if far else CFG["held_near"]).split(",")
-    else:
-        order = str(CFG["plain_far"] if far else CFG["plain_near"]).split(",")
-    if missing:
-        order = str(CFG["missing"]).split(",") + order
-    order = ["unthread", *dict.fromkeys(order)]
-    order += [k for k in kinds if k not in order]
-    limit = int(CFG["kind_fail"])
-    order.sort(key=lambda k: memory.kind_failures[k] >= limit)
-    for k in order:
+    for k in kind_order(graph, plan, current, goal, memory):
         yield from kinds[k]()
 
 
@@ -319,12 +205,11 @@ def choose_rule_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: En
                      memory: RuleMemory | None = None) -> RuleChoice | None:
     """Return the first move of :func:`rule_moves` not seen to fail here (None when done).
 
-    After ``MAX_CANDIDATES`` moves seen to fail, the paper's next move (the step stays
-    within its time when most moves failed from a state).
+    When every candidate failed from this sequence, the paper's next move.
 
     Args:
         failed: keys of moves that changed nothing (``Move.key``).
-        memory: the closed loop's record of the moves made so far.
+        memory: the closed loop's record of the moves made so far (empty: the first action).
     """
     if plan.done:
         return None
@@ -334,8 +219,6 @@ def choose_rule_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: En
         n += 1
         if m.key() not in failed and not mem.failed(plan.current, m):
             return RuleChoice(m, n)
-        if n >= int(CFG["max_candidates"]):
-            break
     fallback = next_paper_move(plan, current, failed)
     if fallback is None:  # pragma: no cover - a plan that is not done has actions
         return None

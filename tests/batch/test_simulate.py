@@ -133,7 +133,7 @@ def test_one_known_action_reaches_the_goal() -> None:
 
 
 @pytest.mark.parametrize("other", [PlannerKind.LOOKAHEAD_GEO, PlannerKind.LOOKAHEAD_ORACLE,
-                                   PlannerKind.LAY])
+                                   PlannerKind.LAY, PlannerKind.RULES])
 def test_other_lookaheads_run_on_the_same_experiments(tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str],
                                                       other: PlannerKind) -> None:
@@ -152,3 +152,20 @@ def test_other_lookaheads_run_on_the_same_experiments(tmp_path: Path,
     assert summary[f"{key}_over_paper_mean_actions"] == pytest.approx(
         summary["planners"][name]["mean_actions"] / summary["planners"]["paper"]["mean_actions"])
     assert f"{name}/paper" in capsys.readouterr().out
+
+
+def test_the_rules_planner_closes_the_loop_without_a_model() -> None:
+    # seed 0's random experiments 0-4: each starts 3-9 edits away and is laid first; the rest
+    # are local moves (1, 6, 4, 1 and 3 actions on this machine)
+    rows = []
+    for k in range(5):
+        res = run_experiment(Experiment(k, 0, GoalKind.RANDOM, planner=PlannerKind.RULES))
+        assert res.row.get("error") is None
+        rows.append(res)
+    assert all(r.row["success"] for r in rows)
+    assert all(r.row["actions"] <= 9 for r in rows)
+    assert [r.steps[0]["label"] for r in rows] == ["lay"] * 5
+    for r in rows:
+        assert all(s["candidates"] >= 1 for s in r.steps)
+        # no simulation per candidate: the step is the plan and a few geometric moves
+        assert float(np.median([s["routing_cpu_ms"] for s in r.steps])) < 5.0

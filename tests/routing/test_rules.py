@@ -15,10 +15,12 @@ from data.sim_random import random_cable_state
 from data.types import Encoding, Move
 from routing.encode import encode_path
 from routing.graph import build_graph
+from routing.moves import lay_moves as plain_lays
 from routing.moves import matched_goal_path, thread_move
 from routing.planner import plan
 from routing.predict import execute
-from routing.rules import RuleMemory, choose_rule_move, relay_moves, thread_on, unthread_moves
+from routing.rule_moves import lay_moves, relay_moves, thread_on, unthread_moves
+from routing.rules import RuleMemory, choose_rule_move
 from tests.routing.states import curated_state
 from tests.routing.test_thread import _FAR_FROM_THE_CLIP
 
@@ -53,7 +55,8 @@ def test_a_dropped_cable_is_laid_along_the_goal_in_one_action() -> None:
     # seed 0, experiment 0 of the protocol: 8 edits away; one lay reaches the goal
     goal, sim = _experiment(0, 0)
     move, before, after = _step(sim, goal, RuleMemory())
-    assert move.label == "lay" and not move.holds_mm
+    assert move.label == "lay"
+    assert not move.holds_mm
     assert (before, after) == (8.0, 0.0)
     cur = encode_path(GRAPH, sim.path_mm())
     assert choose_rule_move(GRAPH, plan(GRAPH, cur, goal), cur, goal) is None
@@ -72,7 +75,7 @@ def test_a_cable_through_a_tunnel_the_goal_misses_is_pulled_out() -> None:
     move, before, after = _step(sim, goal, memory)
     assert move.label == "unthread"
     seq = encode_path(GRAPH, sim.path_mm()).sequence
-    assert 33 not in seq and 34 not in seq
+    assert not {33, 34} & set(seq)
     assert after < before
 
 
@@ -85,8 +88,10 @@ def test_a_move_that_did_not_help_is_not_made_again_from_that_sequence() -> None
     assert first is not None
     memory.record(cur.sequence, first.move, p.cost, p.cost)  # as if it had not helped
     again = choose_rule_move(GRAPH, p, cur, goal, (), memory)
-    assert again is not None and again.candidates > 1
-    assert memory.failed(cur.sequence, first.move) and not memory.failed(cur.sequence, again.move)
+    assert again is not None
+    assert again.candidates > 1
+    assert memory.failed(cur.sequence, first.move)
+    assert not memory.failed(cur.sequence, again.move)
     # the same move with the cable a few mm off is still the same move
     moved = Move((first.move.pick_mm[0] + 3.0, first.move.pick_mm[1]), first.move.place_mm,
                  first.move.holds_mm, first.move.label, first.move.edit, first.move.via_mm)
@@ -105,7 +110,8 @@ def test_a_thread_is_led_on_along_the_goal_to_its_end_and_threads_the_clip() -> 
     assert choice is not None
     move = choice.move
     plain = thread_move(g, p, cur, 140.0)
-    assert plain is not None and move.label == "thread"
+    assert plain is not None
+    assert move.label == "thread"
     assert move == thread_on(g, p, goal, plain)
     assert move.via_mm[0] == plain.via_mm[0]  # the lead point 140 mm before the mouth
     gpath, _ = matched_goal_path(p, goal)
@@ -135,3 +141,12 @@ def test_the_rules_step_is_well_under_a_millisecond() -> None:
         choose_rule_move(GRAPH, plan(GRAPH, cur, goal), cur, goal)
         times.append((time.thread_time_ns() - t) / 1e6)
     assert float(np.median(times)) < 1.0
+
+
+def test_the_cached_lays_are_the_lay_moves() -> None:
+    for k in (0, 54, 7):
+        goal, sim = _experiment(0, k)
+        cur = encode_path(GRAPH, sim.path_mm())
+        for p in (plan(GRAPH, cur, goal), plan(GRAPH, cur, goal, bidirectional=False)):
+            assert [m.key() for m in lay_moves(p, cur, goal)] == \
+                [m.key() for m in plain_lays(p, cur, goal)]
