@@ -139,6 +139,70 @@ def unthread_moves(graph: RegionGraph, current: Encoding, goal: Encoding) -> lis
     return out
 
 
+#: A loop ``x ... x`` of at most this many elements between is a wrap round a component.
+LOOP_MAX = 4
+#: An unwrap pulls the short side's end this far (mm) beyond the loop.
+UNWRAP_MARGIN_MM = 30.0
+
+
+def loops(graph: RegionGraph, seq: Sequence) -> list[tuple[int, int]]:
+    """Return ``(i, j)`` for each region ``seq[i] == seq[j]`` with 2 to ``LOOP_MAX`` between.
+
+    Slack (``x y x``) is reduced by the encoder; what is left goes round a component.
+
+    >>> from data.board import load_board
+    >>> from routing.graph import build_graph
+    >>> loops(build_graph(load_board("nist-atb3")), (12, 11, 15, 9, 11, 12))
+    [(0, 5), (1, 4)]
+    """
+    n = graph.n_regions
+    out = []
+    for i, v in enumerate(seq):
+        if not 0 <= v < n:
+            continue
+        for j in range(i + 3, min(len(seq), i + LOOP_MAX + 2)):
+            if seq[j] == v:
+                out.append((i, j))
+                break
+    return out
+
+
+def unwrap_moves(graph: RegionGraph, current: Encoding, goal: Encoding) -> list[Move]:
+    """Return moves that pull the cable off each component it is wrapped round and the goal is not.
+
+    A loop ``x a b x`` the goal does not have: the cable is picked just beyond the loop on the
+    side of its longer part and pulled away from the loop, until the short part's end has
+    come round the (frictionless) component and off it, as :func:`unthread_moves` does
+    for a tunnel. Lays cannot: the cable trailing a lay keeps the wraps it had.
+    """
+    seq = current.sequence
+    found = loops(graph, seq)
+    if not found:
+        return []
+    g = goal.sequence
+    spans, path, length = current.spans_mm, current.path_mm, float(current.arc_mm[-1])
+    out = []
+    for i, j in found:
+        part = seq[i:j + 1]
+        if any(g[k:k + len(part)] in (part, part[::-1]) for k in range(len(g))):
+            continue
+        s_i, s_j = float(spans[i, 1]), float(spans[j, 0])
+        inside = (current.arc_mm >= s_i) & (current.arc_mm <= s_j)
+        if not inside.any():
+            continue
+        centre = path[inside].mean(axis=0)
+        if s_j <= length - s_i:  # the head's side is shorter: pull on the tail's side
+            s_pick, short = min(length, float(spans[j].mean()) + UNTHREAD_PICK_MM), s_j
+        else:
+            s_pick, short = max(0.0, float(spans[i].mean()) - UNTHREAD_PICK_MM), length - s_i
+        pick = np.asarray(current.point_at(s_pick))
+        u = (pick - centre) / max(float(np.hypot(*(pick - centre))), 1e-9)
+        place = pick + u * (short + UNWRAP_MARGIN_MM)
+        out.append(Move((float(pick[0]), float(pick[1])), (float(place[0]), float(place[1])),
+                        (), "unwrap", "multi"))
+    return out
+
+
 def relay_moves(graph: RegionGraph, plan: Plan, current: Encoding,
                 goal: Encoding) -> list[Move]:
     """Return moves that lay each wrong side again from a goal tunnel the cable runs through.

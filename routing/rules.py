@@ -4,10 +4,11 @@ No physics and no prediction. :func:`choose_rule_move` offers the moves of
 ``routing.moves`` and ``routing.rule_moves`` in an order fixed by the plan (its cost, whether
 the cable runs through a tunnel the goal does not pass, misses one it does, or runs through
 one it does) and takes the first that the closed loop has not seen fail from the same
-sequence (:class:`RuleMemory`): a kind of move that failed twice goes after the others. So
-a dropped cable is laid along the whole goal path, a missed tunnel is threaded and the end
-led on along the goal, a tunnel the goal does not pass is pulled out, and near the goal the
-plan's own actions, finishes and end drags, held inside the goal tunnels, do the rest.
+sequence (:class:`RuleMemory`); a kind of move that failed twice in the last six moves goes
+after the others. So a dropped cable is laid along the whole goal path, a missed tunnel is
+threaded and the end led on along the goal, a tunnel the goal does not pass is pulled out
+(and, for goals through tunnels, a wrap round a component pulled off), and near the goal
+the plan's own actions, finishes and end drags, held inside the goal tunnels, do the rest.
 """
 
 from __future__ import annotations
@@ -30,13 +31,25 @@ from routing.moves import (
     thread_move,
     tunnel_anchors,
 )
-from routing.rule_moves import lay_moves, passages, relay_moves, thread_on, unthread_moves
+from routing.rule_moves import (
+    lay_moves,
+    passages,
+    relay_moves,
+    thread_on,
+    unthread_moves,
+    unwrap_moves,
+)
 
-#: Above this plan cost (and for the first action) the whole cable is moved first: a lay,
-#: or a thread when the goal has a tunnel the cable misses.
+#: Above this plan cost (and until the first lay or thread) the whole cable is moved first:
+#: a lay, or a thread when the goal has a tunnel the cable misses.
 LAY_COST = 5.0
-#: A kind of move that did not lower the cost this many times goes after the others.
+#: A kind of move that did not lower the cost this many times in the last ``RECENT_MOVES``
+#: moves goes after the others (counted over the whole run, a kind stayed last for good
+#: once every kind had failed twice, and the order no longer switched).
 KIND_FAILURES = 2
+RECENT_MOVES = 6
+#: For a goal through a tunnel, an :func:`routing.rule_moves.unwrap_moves` comes first.
+UNWRAP_TUNNEL_GOALS = True
 #: Two moves from one sequence are the same when their place points (or, for moves that
 #: lead a free end along a path, their picked ends) are this close (mm): the cable lies a
 #: few mm differently each time a sequence comes back, and so do the derived points.
@@ -45,10 +58,11 @@ SIMILAR_MM = 25.0
 #: often (docs/simulation.md, eighth session).
 RULE_LEADS_MM = (140.0, 80.0, 50.0, 15.0)
 
-#: Move kinds in the order tried, per situation: far (cost above ``LAY_COST``, or the first
-#: action) or near, the cable through a goal tunnel (held) or not (plain). A goal tunnel the
-#: cable misses puts ``MISSING`` first; a tunnel the goal does not pass puts ``unthread``
-#: before all. The kinds not named follow.
+#: Move kinds in the order tried, per situation: far (cost above ``LAY_COST``, or no lay nor
+#: thread made yet) or near, the cable through a goal tunnel (held) or not (plain). A goal
+#: tunnel the cable misses puts ``MISSING`` first; ``unthread`` (a tunnel the goal does not
+#: pass) comes before all, then for goals through tunnels ``unwrap``. The kinds not named
+#: follow.
 ORDERS = {
     ("plain", True): ("lay", "paper", "finish", "end"),
     ("plain", False): ("paper", "finish", "end", "lay"),
@@ -56,7 +70,7 @@ ORDERS = {
     ("held", False): ("paper", "finish", "end", "lay"),
 }
 MISSING = ("thread", "lay")
-KINDS = ("unthread", "thread", "relay", "lay", "finish", "paper", "end")
+KINDS = ("unthread", "unwrap", "thread", "relay", "lay", "finish", "paper", "end")
 
 #: Moves that lead a free end along a path: the same move when they pick the same end.
 _LEADS = frozenset({"lay", "relay", "finish", "thread"})
@@ -88,14 +102,22 @@ class RuleMemory:
     failures: dict[tuple[int, ...], list[Move]] = field(default_factory=dict)
     kind_failures: Counter[str] = field(default_factory=Counter)
     moves: int = 0
+    made: Counter[str] = field(default_factory=Counter)  # moves made, per kind
+    outcomes: list[tuple[str, bool]] = field(default_factory=list)  # (kind, helped), in order
 
     def record(self, sequence: tuple[int, ...], move: Move, cost_before: float,
                cost_after: float) -> None:
         """Remember that ``move``, made from ``sequence``, took the cost to ``cost_after``."""
         self.moves += 1
+        self.made[move_kind(move.label)] += 1
+        self.outcomes.append((move_kind(move.label), cost_after < cost_before))
         if cost_after >= cost_before:
             self.failures.setdefault(sequence, []).append(move)
             self.kind_failures[move_kind(move.label)] += 1
+
+    def recent_failures(self, window: int = RECENT_MOVES) -> Counter[str]:
+        """Return, per kind, how many of the last ``window`` moves of it did not help."""
+        return Counter(k for k, helped in self.outcomes[-window:] if not helped)
 
     def failed(self, sequence: tuple[int, ...], move: Move) -> bool:
         """Return whether a move :func:`similar` to ``move`` did not help from ``sequence``."""
@@ -141,15 +163,18 @@ class _Reach:
 def kind_order(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
                memory: RuleMemory) -> list[str]:
     """Return the move kinds in the order :func:`rule_moves` offers them."""
-    far = plan.cost > LAY_COST or memory.moves == 0
+    laid = memory.made["lay"] + memory.made["thread"] > 0
+    far = plan.cost > LAY_COST or not laid
     have = {c for _, c in passages(graph, plan.current)}
     want = {c for _, c in passages(graph, goal.sequence)}
     order = list(ORDERS[("held" if have & want else "plain", far)])
     if want - have:
         order = [*MISSING, *order]
-    order = ["unthread", *dict.fromkeys(order)]
+    first = ("unthread", "unwrap") if want and UNWRAP_TUNNEL_GOALS else ("unthread",)
+    order = [*first, *dict.fromkeys(order)]
     order += [k for k in KINDS if k not in order]
-    order.sort(key=lambda k: memory.kind_failures[k] >= KIND_FAILURES)  # stable
+    recent = memory.recent_failures()
+    order.sort(key=lambda k: recent[k] >= KIND_FAILURES)  # stable
     return order
 
 
@@ -181,6 +206,7 @@ def rule_moves(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding
 
     kinds: dict[str, Callable[[], Iterator[Move]]] = {
         "unthread": lambda: iter(unthread_moves(graph, current, goal)),
+        "unwrap": lambda: iter(unwrap_moves(graph, current, goal)),
         "thread": threads,
         "relay": lambda: with_anchors(relay_moves(graph, plan, current, goal)),
         "lay": lambda: iter(lay_moves(plan, current, goal)),
@@ -209,7 +235,7 @@ def choose_rule_move(graph: RegionGraph, plan: Plan, current: Encoding, goal: En
 
     Args:
         failed: keys of moves that changed nothing (``Move.key``).
-        memory: the closed loop's record of the moves made so far (empty: the first action).
+        memory: the closed loop's record of the moves made so far (none: the first action).
     """
     if plan.done:
         return None

@@ -19,7 +19,14 @@ from routing.moves import lay_moves as plain_lays
 from routing.moves import matched_goal_path, thread_move
 from routing.planner import plan
 from routing.predict import execute
-from routing.rule_moves import lay_moves, relay_moves, thread_on, unthread_moves
+from routing.rule_moves import (
+    lay_moves,
+    loops,
+    relay_moves,
+    thread_on,
+    unthread_moves,
+    unwrap_moves,
+)
 from routing.rules import RuleMemory, choose_rule_move
 from tests.routing.states import curated_state
 from tests.routing.test_thread import _FAR_FROM_THE_CLIP
@@ -105,7 +112,6 @@ def test_a_thread_is_led_on_along_the_goal_to_its_end_and_threads_the_clip() -> 
     st = curated_state("goal_28", _FAR_FROM_THE_CLIP)
     g, goal, cur, p = st.graph, st.goal, st.current, st.plan
     memory = RuleMemory()
-    memory.moves = 1  # not the first action (that would lay)
     choice = choose_rule_move(g, p, cur, goal, (), memory)
     assert choice is not None
     move = choice.move
@@ -150,3 +156,34 @@ def test_the_cached_lays_are_the_lay_moves() -> None:
         for p in (plan(GRAPH, cur, goal), plan(GRAPH, cur, goal, bidirectional=False)):
             assert [m.key() for m in lay_moves(p, cur, goal)] == \
                 [m.key() for m in plain_lays(p, cur, goal)]
+
+
+#: (x, y) mm: the cable of seed 0's curated experiment 171 (goal_22) before its third action,
+#: rounded to 0.1 mm: threaded through C02 (30 29) after an unthread from C03, its head
+#: loops round a component (``15 13 8 9 15``) where the goal does not.
+_LOOPED = np.array([
+    (267.6, 262.1), (257.8, 259.9), (249.5, 254.2), (246.5, 244.6), (245.9, 234.6),
+    (244.8, 224.7), (244.1, 214.6), (239.2, 205.9), (229.2, 206.3), (220.7, 211.7),
+    (212.3, 217.2), (203.4, 221.9), (194.3, 226.2), (185.1, 230.3), (176.0, 234.4),
+    (167.8, 240.2), (159.4, 245.7), (149.6, 247.9), (139.6, 249.1), (129.9, 251.6),
+    (120.2, 254.4), (110.8, 257.9), (101.9, 262.6), (93.1, 267.5), (84.3, 272.3),
+    (77.0, 279.3), (81.9, 288.0), (88.9, 295.2), (95.9, 302.5), (102.3, 310.2), (108.0, 318.5),
+    (113.5, 327.0), (119.2, 335.3), (125.4, 343.2), (132.7, 350.1), (140.6, 356.3),
+    (149.0, 361.7), (157.8, 366.7), (166.0, 372.4), (172.5, 380.1), (176.5, 389.3),
+])
+
+
+def test_a_cable_looped_round_a_component_is_pulled_off_it() -> None:
+    st = curated_state("goal_22", _LOOPED)
+    g, goal, cur, p = st.graph, st.goal, st.current, st.plan
+    assert loops(g, cur.sequence) == [(0, 4)]
+    choice = choose_rule_move(g, p, cur, goal)
+    assert choice is not None
+    assert choice.move.label == "unwrap"  # a goal through a tunnel: unwrap before the rest
+    assert choice.move == unwrap_moves(g, cur, goal)[0]
+    sim = CableSim(st.board, _LOOPED, seed=0)
+    execute(sim, choice.move)
+    enc = encode_path(g, sim.path_mm())
+    assert loops(g, enc.sequence) == []
+    assert (30, 29) in zip(enc.sequence, enc.sequence[1:], strict=False)  # still threaded
+    assert plan(g, enc, goal).cost < p.cost
