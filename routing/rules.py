@@ -65,7 +65,7 @@ RULE_LEADS_MM = (140.0, 80.0, 50.0, 15.0)
 #: follow.
 ORDERS = {
     ("plain", True): ("lay", "paper", "finish", "end"),
-    ("plain", False): ("paper", "finish", "end", "lay"),
+    ("plain", False): ("paper", "end", "finish", "lay"),
     ("held", True): ("paper", "end", "finish", "lay"),
     ("held", False): ("paper", "finish", "end", "lay"),
 }
