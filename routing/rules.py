@@ -48,8 +48,6 @@ LAY_COST = 5.0
 #: once every kind had failed twice, and the order no longer switched).
 KIND_FAILURES = 2
 RECENT_MOVES = 6
-#: For a goal through a tunnel, an :func:`routing.rule_moves.unwrap_moves` comes first.
-UNWRAP_TUNNEL_GOALS = True
 #: Two moves from one sequence are the same when their place points (or, for moves that
 #: lead a free end along a path, their picked ends) are this close (mm): the cable lies a
 #: few mm differently each time a sequence comes back, and so do the derived points.
@@ -101,14 +99,12 @@ class RuleMemory:
 
     failures: dict[tuple[int, ...], list[Move]] = field(default_factory=dict)
     kind_failures: Counter[str] = field(default_factory=Counter)
-    moves: int = 0
     made: Counter[str] = field(default_factory=Counter)  # moves made, per kind
     outcomes: list[tuple[str, bool]] = field(default_factory=list)  # (kind, helped), in order
 
     def record(self, sequence: tuple[int, ...], move: Move, cost_before: float,
                cost_after: float) -> None:
         """Remember that ``move``, made from ``sequence``, took the cost to ``cost_after``."""
-        self.moves += 1
         self.made[move_kind(move.label)] += 1
         self.outcomes.append((move_kind(move.label), cost_after < cost_before))
         if cost_after >= cost_before:
@@ -170,7 +166,8 @@ def kind_order(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding
     order = list(ORDERS[("held" if have & want else "plain", far)])
     if want - have:
         order = [*MISSING, *order]
-    first = ("unthread", "unwrap") if want and UNWRAP_TUNNEL_GOALS else ("unthread",)
+    # for a goal through a tunnel a wrap round a component is pulled off first
+    first = ("unthread", "unwrap") if want else ("unthread",)
     order = [*first, *dict.fromkeys(order)]
     order += [k for k in KINDS if k not in order]
     recent = memory.recent_failures()

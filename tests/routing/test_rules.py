@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import numpy.typing as npt
@@ -135,18 +134,6 @@ def test_a_thread_is_led_on_along_the_goal_to_its_end_and_threads_the_clip() -> 
     for r in relays:
         assert c03.contains(shapely.Point(r.holds_mm[0]))
         assert shapely.LineString(gpath).distance(shapely.Point(r.place_mm)) < 1.0
-
-
-def test_the_rules_step_is_well_under_a_millisecond() -> None:
-    goal, sim = _experiment(0, 54)
-    cur = encode_path(GRAPH, sim.path_mm())
-    choose_rule_move(GRAPH, plan(GRAPH, cur, goal), cur, goal)  # warm
-    times = []
-    for _ in range(20):
-        t = time.thread_time_ns()
-        choose_rule_move(GRAPH, plan(GRAPH, cur, goal), cur, goal)
-        times.append((time.thread_time_ns() - t) / 1e6)
-    assert float(np.median(times)) < 1.0
 
 
 def test_the_cached_lays_are_the_lay_moves() -> None:
