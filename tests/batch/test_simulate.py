@@ -167,5 +167,5 @@ def test_the_rules_planner_closes_the_loop_without_a_model() -> None:
     assert [r.steps[0]["label"] for r in rows] == ["lay"] * 5
     for r in rows:
         assert all(s["candidates"] >= 1 for s in r.steps)
-        # no simulation per candidate: the step is the plan and a few geometric moves
-        assert float(np.median([s["routing_cpu_ms"] for s in r.steps])) < 5.0
+        # no model: nothing is predicted (the step's time is batch simulate's to measure)
+        assert all(s["predicted_cost"] is None for s in r.steps)
