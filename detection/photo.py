@@ -33,6 +33,7 @@ from detection.pieces import (
     cable_like,
     clean_parts,
     fill_slits,
+    grow,
 )
 from detection.trace import trace_mask
 
@@ -173,14 +174,6 @@ def _rims(masks: list[BoolArray]) -> BoolArray:
     return out
 
 
-def _touching(pieces: BoolArray, near: BoolArray) -> BoolArray:
-    """Return the 8-connected pieces of a (H, W) bool mask that meet ``near``."""
-    labels = cv2.connectedComponents(pieces.view(np.uint8), connectivity=8)[1]
-    hit = np.unique(labels[near & pieces])
-    out: BoolArray = np.isin(labels, hit[hit > 0])
-    return out
-
-
 def _class_masks(img: UInt8Array, target: Colour) -> list[BoolArray]:
     """Return the mask of a named colour's cables in a photo (none or one)."""
     hsv, allowed, min_area, min_len, max_width = _setting(img)
@@ -222,7 +215,7 @@ def _auto_masks(img: UInt8Array, standout: BoolArray) -> list[BoolArray]:
             near |= _rims(others)
         # (the rims are left out of ``near``: a piece meets it this close)
         near = cv2.dilate(near.view(np.uint8), SQUARE3, iterations=LIT_REACH_PX + 1) > 0
-        out.append(_grown(hsv, allowed, cls, long | _touching(short, near), min_area))
+        out.append(_grown(hsv, allowed, cls, long | grow(short & near, short), min_area))
     taken = {cls for cls, _, _ in kept}
     out += [_grown(hsv, allowed, cls, m, min_area)
             for cls, m in _cut_classes(hsv, allowed, taken, out, min_area, min_len, max_width)]

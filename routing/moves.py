@@ -15,9 +15,10 @@ pure: board frame, mm.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
-from collections.abc import Collection, Iterator
+from collections.abc import Callable, Collection, Iterator
 
 import numpy as np
 import numpy.typing as npt
@@ -51,31 +52,42 @@ def arc_position(path: FloatArray, xy: XY, cum: FloatArray | None = None) -> flo
 
 
 def reachable_holds(path: FloatArray, pick: XY, place: XY,
-                    holds: Collection[XY | None], cum: FloatArray | None = None
-                    ) -> tuple[XY, ...]:
-    """Return the holds whose cable to the pick (arc length) can reach the place point."""
-    arc = arc_lengths(path) if cum is None else cum
-    s_pick = arc_position(path, pick, arc)
+                    holds: Collection[XY | None], cum: FloatArray | None = None,
+                    position: Callable[[XY], float] | None = None) -> tuple[XY, ...]:
+    """Return the holds whose cable to the pick (arc length) can reach the place point.
+
+    ``position``: a point's arc position on ``path`` (``arc_position``), when the caller
+    memoises it.
+    """
+    if position is None:
+        arc = arc_lengths(path) if cum is None else cum
+        position = functools.partial(arc_position, path, cum=arc)
+    s_pick = position(pick)
     out = []
     for h in holds:
         if h is None:
             continue
-        if abs(arc_position(path, h, arc) - s_pick) >= REACH_MARGIN * math.dist(h, place):
+        if abs(position(h) - s_pick) >= REACH_MARGIN * math.dist(h, place):
             out.append(h)
     return tuple(out)
 
 
-def _paper_moves(plan: Plan, current: Encoding) -> Iterator[Move]:
-    """Yield the plan's actions as moves, in plan order, each with its reachable holds."""
+def iter_paper_moves(plan: Plan, current: Encoding,
+                     position: Callable[[XY], float] | None = None) -> Iterator[Move]:
+    """Yield the plan's actions as moves, in plan order, each with its reachable holds.
+
+    ``position``: as ``reachable_holds``'s.
+    """
     for a in plan.actions:
         holds = reachable_holds(current.path_mm, a.pick_mm, a.place_mm,
-                                (a.fixed_before_mm, a.fixed_after_mm), current.arc_mm)
+                                (a.fixed_before_mm, a.fixed_after_mm), current.arc_mm,
+                                position)
         yield Move(a.pick_mm, a.place_mm, holds, "paper", a.kind.value)
 
 
 def paper_moves(plan: Plan, current: Encoding) -> list[Move]:
     """Return the plan's actions as moves, in plan order, each with its reachable holds."""
-    return list(_paper_moves(plan, current))
+    return list(iter_paper_moves(plan, current))
 
 
 def next_paper_move(plan: Plan, current: Encoding,
@@ -86,7 +98,7 @@ def next_paper_move(plan: Plan, current: Encoding,
     """
     if not plan.actions:
         return None
-    for m in _paper_moves(plan, current):  # lazily: usually the first is taken
+    for m in iter_paper_moves(plan, current):  # lazily: usually the first is taken
         if m.key() not in failed:
             return m
     moves = paper_moves(plan, current)
@@ -389,10 +401,15 @@ def tunnel_anchors(graph: RegionGraph, current: Encoding, goal: Encoding) -> tup
     return tuple(out)
 
 
-def anchored(move: Move, anchors: tuple[XY, ...], current: Encoding) -> Move | None:
-    """Return ``move`` with the reachable ``anchors`` held too (None when none is added)."""
+def anchored(move: Move, anchors: tuple[XY, ...], current: Encoding,
+             position: Callable[[XY], float] | None = None) -> Move | None:
+    """Return ``move`` with the reachable ``anchors`` held too (None when none is added).
+
+    ``position``: as ``reachable_holds``'s.
+    """
     free = [a for a in anchors if all(math.dist(a, h) > TABU_MM for h in move.holds_mm)]
-    add = reachable_holds(current.path_mm, move.pick_mm, move.place_mm, free, current.arc_mm)
+    add = reachable_holds(current.path_mm, move.pick_mm, move.place_mm, free, current.arc_mm,
+                          position)
     add = add[:MAX_HOLDS - len(move.holds_mm)]
     if not add or math.dist(move.pick_mm, add[0]) < TABU_MM:
         return None

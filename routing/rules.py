@@ -19,13 +19,13 @@ from collections.abc import Callable, Collection, Iterable, Iterator
 from dataclasses import dataclass, field
 
 from data.board import XY
-from data.types import TABU_MM, Encoding, Move, Plan, RegionGraph
+from data.types import Encoding, Move, Plan, RegionGraph
 from routing.moves import (
     ANCHOR_COST,
-    MAX_HOLDS,
-    REACH_MARGIN,
+    anchored,
     arc_position,
     finish_moves,
+    iter_paper_moves,
     multi_moves,
     next_paper_move,
     thread_move,
@@ -120,40 +120,19 @@ class RuleMemory:
         return any(similar(m, move) for m in self.failures.get(sequence, ()))
 
 
-class _Reach:
-    """The holds a move can keep on one cable, the points' arc positions memoised.
-
-    The same rule as ``routing.moves.reachable_holds`` and ``anchored``: a plan's actions
-    share their fixed points, and an arc position costs tens of microseconds.
-    """
+class _Positions:
+    """A point's arc position on the current cable (``routing.moves.arc_position``), memoised:
+    a plan's actions share their fixed points, and a position costs tens of microseconds."""
 
     def __init__(self, current: Encoding) -> None:
         self.current = current
         self.memo: dict[XY, float] = {}
 
-    def arc(self, xy: XY) -> float:
+    def __call__(self, xy: XY) -> float:
         s = self.memo.get(xy)
         if s is None:
             s = self.memo[xy] = arc_position(self.current.path_mm, xy, self.current.arc_mm)
         return s
-
-    def holds(self, pick: XY, place: XY, holds: Iterable[XY | None]) -> tuple[XY, ...]:
-        s_pick = self.arc(pick)
-        return tuple(h for h in holds if h is not None
-                     and abs(self.arc(h) - s_pick) >= REACH_MARGIN * math.dist(h, place))
-
-    def anchored(self, move: Move, anchors: tuple[XY, ...]) -> Move | None:
-        free = [a for a in anchors if all(math.dist(a, h) > TABU_MM for h in move.holds_mm)]
-        add = self.holds(move.pick_mm, move.place_mm, free)[:MAX_HOLDS - len(move.holds_mm)]
-        if not add or math.dist(move.pick_mm, add[0]) < TABU_MM:
-            return None
-        return Move(move.pick_mm, move.place_mm, (*move.holds_mm, *add), move.label,
-                    move.edit, move.via_mm)
-
-    def paper(self, plan: Plan) -> Iterator[Move]:
-        for a in plan.actions:
-            holds = self.holds(a.pick_mm, a.place_mm, (a.fixed_before_mm, a.fixed_after_mm))
-            yield Move(a.pick_mm, a.place_mm, holds, "paper", a.kind.value)
 
 
 def kind_order(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding,
@@ -184,11 +163,11 @@ def rule_moves(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding
     """
     anchors_all = tunnel_anchors(graph, current, goal) if current.sequence else ()
     anchors = anchors_all if plan.cost <= ANCHOR_COST else ()
-    reach = _Reach(current)
+    position = _Positions(current)
 
     def with_anchors(moves: Iterable[Move]) -> Iterator[Move]:
         for m in moves:
-            a = reach.anchored(m, anchors_all if m.label == "relay" else anchors)
+            a = anchored(m, anchors_all if m.label == "relay" else anchors, current, position)
             if a is not None:
                 yield a
             yield m
@@ -208,7 +187,7 @@ def rule_moves(graph: RegionGraph, plan: Plan, current: Encoding, goal: Encoding
         "relay": lambda: with_anchors(relay_moves(graph, plan, current, goal)),
         "lay": lambda: iter(lay_moves(plan, current, goal)),
         "finish": lambda: with_anchors(finish_moves(graph, plan, current, goal)),
-        "paper": lambda: with_anchors(reach.paper(plan)),
+        "paper": lambda: with_anchors(iter_paper_moves(plan, current, position)),
         "end": lambda: with_anchors(multi_moves(graph, plan, current, goal)),
     }
     for k in kind_order(graph, plan, current, goal, memory):
